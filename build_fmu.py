@@ -1,0 +1,206 @@
+"""Build, complete and validate the FMUs.
+
+    python build_fmu.py [--out DIR]
+
+For each slave in ``fmu_src/`` this
+
+1. builds the FMU with pythonfmu, with the control core ``fmu_src/maglev_core``
+   and ``slave_base.py`` inside it as project files;
+2. replaces pythonfmu's binary with the shim ``fmu_src/shim/fmi2_shim.c``
+   (compiled here with gcc; it forwards to pythonfmu's library, shipped beside
+   it, and fixes its error statuses and logging);
+3. completes the modelDescription that pythonfmu leaves incomplete: unit
+   definitions and units, Outputs without direct feedthrough, InitialUnknowns;
+4. validates the FMU with ``fmpy.validation.validate_fmu`` and smoke-runs it
+   in a fresh process that cannot import the source tree.
+
+Any problem ends the build with a non-zero exit and one line per problem.
+"""
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import textwrap
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SRC = HERE / "fmu_src"
+SLAVES = ("MultiscaleController", "MaglevPlant")
+PROJECT_FILES = (SRC / "maglev_core", SRC / "slave_base.py")
+PLATFORM = "linux64"
+INNER_LIBRARY = "libpythonfmu-export.so"
+
+# FMI 2.0 schema order of the children of fmiModelDescription
+_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
+          "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
+          "ModelStructure")
+
+
+class BuildError(RuntimeError):
+    """A step of the build failed; the message says which and why."""
+
+
+def compile_shim(workdir):
+    """Compile the shim with gcc against fmpy's FMI 2.0 headers; return the .so path."""
+    import fmpy
+
+    headers = Path(fmpy.__file__).parent / "c-code"
+    out = Path(workdir) / "shim.so"
+    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-I{headers}",
+           str(SRC / "shim" / "fmi2_shim.c"), "-o", str(out), "-ldl"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError("gcc not found: the FMU binary shim needs a C compiler") from None
+    if proc.returncode != 0:
+        raise BuildError(f"compiling the shim failed:\n{proc.stderr}")
+    return out
+
+
+def complete_model_description(xml_bytes, variables, units):
+    """Return the modelDescription with units, ModelStructure and order fixed.
+
+    ``variables`` is the slave's table (name -> Var); ``units`` the unit
+    definitions (name -> SI exponents).
+    """
+    root = ET.fromstring(xml_bytes)
+
+    # Units: a UnitDefinitions element and the unit attribute of every Real
+    used = set()
+    svs = root.find("ModelVariables").findall("ScalarVariable")
+    for sv in svs:
+        var = variables[sv.get("name")]
+        real = sv.find("Real")
+        if real is not None and var.unit:
+            real.set("unit", var.unit)
+            used.add(var.unit)
+    unit_defs = ET.Element("UnitDefinitions")
+    for name in sorted(used):
+        unit = ET.SubElement(unit_defs, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in units[name].items()})
+    root.append(unit_defs)
+
+    # ModelStructure: outputs change only in fmi2DoStep (no direct feedthrough);
+    # InitialUnknowns: outputs and calculated parameters, computed at initialization
+    old = root.find("ModelStructure")
+    root.remove(old)
+    structure = ET.SubElement(root, "ModelStructure")
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
+    outputs = [sv.get("name") for sv in svs if sv.get("causality") == "output"]
+    initial = [sv.get("name") for sv in svs
+               if sv.get("causality") in ("output", "calculatedParameter")]
+    if outputs:
+        node = ET.SubElement(structure, "Outputs")
+        for name in outputs:
+            ET.SubElement(node, "Unknown", index=str(index[name]), dependencies="")
+    if initial:
+        node = ET.SubElement(structure, "InitialUnknowns")
+        for name in initial:
+            ET.SubElement(node, "Unknown", index=str(index[name]))
+
+    root[:] = sorted(root, key=lambda el: _ORDER.index(el.tag))
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+def repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
+    """Write ``out_fmu``: pythonfmu's archive with our binaries and modelDescription."""
+    inner = None
+    with zipfile.ZipFile(raw_fmu) as zin, zipfile.ZipFile(out_fmu, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            name = item.filename
+            if name == "modelDescription.xml":
+                continue
+            if name.startswith("binaries/"):
+                if name == f"binaries/{PLATFORM}/{model_identifier}.so":
+                    inner = zin.read(item)
+                continue   # other platforms: no shim built for them
+            zout.writestr(item, zin.read(item))
+        if inner is None:
+            raise BuildError(f"{model_identifier}: pythonfmu wrote no {PLATFORM} binary")
+        zout.writestr(f"binaries/{PLATFORM}/{INNER_LIBRARY}", inner)
+        zout.write(shim, f"binaries/{PLATFORM}/{model_identifier}.so")
+        zout.writestr("modelDescription.xml", md_bytes)
+
+
+SMOKE = textwrap.dedent("""
+    import sys, math
+    from fmpy import simulate_fmu
+    try:
+        import maglev_core
+        sys.exit("the source tree is importable: the smoke run would prove nothing")
+    except ImportError:
+        pass
+    path, start = sys.argv[1], eval(sys.argv[2])
+    res = simulate_fmu(path, stop_time=0.01, step_size=2e-4, output_interval=2e-4,
+                       start_values=start)
+    for name in res.dtype.names:
+        if not all(math.isfinite(v) for v in res[name]):
+            sys.exit(f"{path}: output {name} is not finite")
+    print(len(res), "rows")
+""")
+
+
+def smoke_run(fmu, start_values):
+    """Run the FMU for 50 steps with fmpy in a fresh process outside the source tree."""
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, "-I", "-c", SMOKE, str(fmu), repr(start_values)],
+                              cwd=tmp, capture_output=True, text=True, timeout=300)
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]
+        raise BuildError(f"smoke run of {fmu.name} failed: {tail[0]}")
+
+
+def build(out_dir):
+    """Build, complete, validate and smoke-run both FMUs into ``out_dir``."""
+    from fmpy.validation import validate_fmu
+    from pythonfmu import FmuBuilder
+
+    sys.path.insert(0, str(SRC))
+    from slave_base import UNIT_DEFINITIONS
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    built = []
+    with tempfile.TemporaryDirectory(prefix="build_fmu_") as tmp:
+        shim = compile_shim(tmp)
+        for name in SLAVES:
+            raw = FmuBuilder.build_FMU(SRC / f"{name}.py", dest=Path(tmp) / "raw",
+                                       project_files=PROJECT_FILES,
+                                       canHandleVariableCommunicationStepSize=True)
+            module = __import__(name)
+            table = {v.name: v for v in getattr(module, name).VARIABLES}
+            with zipfile.ZipFile(raw) as z:
+                md = complete_model_description(z.read("modelDescription.xml"), table,
+                                                UNIT_DEFINITIONS)
+            fmu = out_dir / f"{name}.fmu"
+            repack(raw, fmu, name, shim, md)
+            problems = validate_fmu(str(fmu))
+            if problems:
+                raise BuildError(f"{fmu.name} fails fmpy.validation: " + "; ".join(problems))
+            built.append(fmu)
+    smoke_run(out_dir / "MultiscaleController.fmu", {"r": 1e-3})
+    smoke_run(out_dir / "MaglevPlant.fmu", {"u": 1.0})
+    return built
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default=str(HERE / "artifacts"),
+                        help="output folder (default: artifacts/)")
+    args = parser.parse_args(argv)
+    try:
+        for fmu in build(args.out):
+            print(f"built and validated {fmu}")
+    except BuildError as exc:
+        print(f"build_fmu: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

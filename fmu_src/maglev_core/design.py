@@ -1,0 +1,195 @@
+"""Augmented optimal PI design and setpoint feedforward (paper eq. 2-6, 13).
+
+For the plant ``x' = A x + B u`` (n states, r inputs) with integral action on
+``y' = C' x`` (p channels, p <= r) the augmented system is
+
+.. math::
+
+    \\tilde A = \\begin{bmatrix} A & 0 \\\\ C' & 0 \\end{bmatrix}, \\qquad
+    \\tilde B = \\begin{bmatrix} B \\\\ 0 \\end{bmatrix}
+
+and the gain ``K = R^{-1} \\tilde B^T P = [K_C | K_I]`` with ``P`` the
+stabilizing solution of the continuous algebraic Riccati equation
+
+.. math::
+
+    \\tilde A^T P + P \\tilde A - P \\tilde B R^{-1} \\tilde B^T P + \\tilde Q = 0.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from .errors import DesignError, DimensionError
+from .plant import as_matrix, check_plant
+
+__all__ = ["PIDesign", "augment", "lqr_pi", "feedforward"]
+
+#: Relative tolerance of the rank, definiteness and stability checks.
+RTOL = 1e-10
+
+
+@dataclass(frozen=True)
+class PIDesign:
+    """Result of :func:`lqr_pi`.
+
+    Attributes
+    ----------
+    K_C : ndarray, shape (r, n)   state-feedback part of the gain
+    K_I : ndarray, shape (r, p)   integral part of the gain
+    P : ndarray, shape (n+p, n+p) Riccati solution
+    N_x : ndarray, shape (n, p)   setpoint-to-state feedforward, x_R = N_x r
+    N_u : ndarray, shape (r, p)   setpoint-to-input feedforward, u_R = N_u r
+    poles : ndarray, shape (n+p,) closed-loop poles of A~ - B~ K
+    """
+
+    K_C: np.ndarray
+    K_I: np.ndarray
+    P: np.ndarray
+    N_x: np.ndarray
+    N_u: np.ndarray
+    poles: np.ndarray
+
+    @property
+    def K(self):
+        """The full gain ``[K_C | K_I]``, shape (r, n+p)."""
+        return np.hstack([self.K_C, self.K_I])
+
+
+def augment(A, B, Cp):
+    """Return ``(A~, B~)`` of the integral-augmented system (eq. 2)."""
+    A, B = check_plant(A, B)
+    n = A.shape[0]
+    Cp = as_matrix("C'", Cp)
+    if Cp.shape[1] != n:
+        raise DimensionError(f"C': must have {n} columns (the order of A), got shape {Cp.shape}")
+    p = Cp.shape[0]
+    At = np.block([[A, np.zeros((n, p))], [Cp, np.zeros((p, p))]])
+    Bt = np.vstack([B, np.zeros((p, B.shape[1]))])
+    return At, Bt
+
+
+def _check_weights(Q, R, nq, r):
+    Q = as_matrix("Q", Q)
+    if Q.shape == (nq, 1) or Q.shape == (1, nq):
+        Q = np.diag(Q.ravel())
+    if Q.shape != (nq, nq):
+        raise DimensionError(f"Q: expected shape ({nq}, {nq}) or a diagonal of {nq}, got {Q.shape}")
+    R = as_matrix("R", R)
+    if R.shape == (r, 1) and r > 1:
+        R = np.diag(R.ravel())
+    if R.shape != (r, r):
+        raise DimensionError(f"R: expected shape ({r}, {r}), got {R.shape}")
+    for name, M in (("Q", Q), ("R", R)):
+        if not np.allclose(M, M.T, rtol=RTOL, atol=0.0):
+            raise DesignError(f"{name}: must be symmetric")
+    eig_q = np.linalg.eigvalsh(Q)
+    if eig_q.min() < -RTOL * max(1.0, np.abs(eig_q).max()):
+        raise DesignError(f"Q: must be positive semi-definite (smallest eigenvalue {eig_q.min():.6g})")
+    eig_r = np.linalg.eigvalsh(R)
+    if eig_r.min() <= RTOL * max(1.0, np.abs(eig_r).max()):
+        raise DesignError(f"R: must be positive definite (smallest eigenvalue {eig_r.min():.6g})")
+    return Q, R
+
+
+def _uncontrollable_modes(A, B):
+    """Eigenvalues of ``A`` with Re >= 0 that fail the PBH rank test with ``B``."""
+    n = A.shape[0]
+    scale = max(1.0, np.abs(A).max(), np.abs(B).max())
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -RTOL * scale:
+            continue
+        s = np.linalg.svd(np.hstack([lam * np.eye(n) - A, B]), compute_uv=False)
+        if s[-1] <= 1e-9 * s[0]:
+            bad.append(lam)
+    return bad
+
+
+def feedforward(A, B, Cp):
+    """Setpoint feedforward ``(N_x, N_u)`` from eq. 13 and ``C' x_R = r``.
+
+    Solves
+
+    .. math::
+
+        \\begin{bmatrix} A & B \\\\ C' & 0 \\end{bmatrix}
+        \\begin{bmatrix} N_x \\\\ N_u \\end{bmatrix} =
+        \\begin{bmatrix} 0 \\\\ I_p \\end{bmatrix}
+
+    exactly when p = r; for p < r the minimum-norm solution is returned.
+
+    Raises
+    ------
+    DesignError
+        The matrix has rank below n + p: some setpoint admits no equilibrium.
+    """
+    A, B = check_plant(A, B)
+    n, r = B.shape
+    Cp = as_matrix("C'", Cp)
+    p = Cp.shape[0]
+    if Cp.shape[1] != n:
+        raise DimensionError(f"C': must have {n} columns (the order of A), got shape {Cp.shape}")
+    if p > r:
+        raise DimensionError(f"C': {p} integral channels need at least as many inputs, B has {r}")
+    M = np.block([[A, B], [Cp, np.zeros((p, r))]])
+    rhs = np.vstack([np.zeros((n, p)), np.eye(p)])
+    s = np.linalg.svd(M, compute_uv=False)   # min(2n+p, n+r) = n+p values
+    if s[n + p - 1] <= 1e-12 * s[0]:
+        raise DesignError(
+            "[[A, B], [C', 0]]: singular, the plant has a zero at s = 0 on the integral "
+            "channel, so no equilibrium (x_R, u_R) exists for a setpoint")
+    N = np.linalg.solve(M, rhs) if p == r else np.linalg.pinv(M) @ rhs
+    return N[:n], N[n:]
+
+
+def lqr_pi(A, B, Cp, Q, R):
+    """Optimal PI gains for the integral-augmented plant (eq. 2-5).
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, r)
+    Cp : array_like, shape (p, n)
+        Rows of the outputs with integral action, ``y' = C' x``.
+    Q : array_like, shape (n+p, n+p) or (n+p,)
+        State weight of the augmented system ``[x - x_R; xi]``; a vector is a
+        diagonal. Symmetric positive semi-definite.
+    R : array_like, shape (r, r)
+        Input weight, symmetric positive definite.
+
+    Returns
+    -------
+    PIDesign
+
+    Raises
+    ------
+    DimensionError, DesignError
+        Inconsistent shapes, non-finite numbers, Q not PSD, R not PD,
+        (A~, B~) not stabilizable, no setpoint equilibrium, or a Riccati
+        equation without a stabilizing solution.
+    """
+    # Check the arguments
+    At, Bt = augment(A, B, Cp)
+    A, B = check_plant(A, B)
+    n, r = B.shape
+    nq = At.shape[0]
+    Q, R = _check_weights(Q, R, nq, r)
+    bad = _uncontrollable_modes(At, Bt)
+    if bad:
+        modes = ", ".join(f"{lam:.6g}" for lam in bad)
+        raise DesignError(f"(A~, B~): not stabilizable, uncontrollable mode(s) at {modes}")
+    N_x, N_u = feedforward(A, B, Cp)
+
+    # Compute: Riccati solution and gain
+    try:
+        P = solve_continuous_are(At, Bt, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"Riccati equation: no stabilizing solution ({exc}); "
+                          "check that (Q, A~) has no unobservable mode on the imaginary axis") from None
+    K = np.linalg.solve(R, Bt.T @ P)
+    poles = np.linalg.eigvals(At - Bt @ K)
+    if not np.all(np.isfinite(K)) or poles.real.max() >= 0.0:
+        raise DesignError(f"Riccati equation: closed loop not stable (poles {poles})")
+    return PIDesign(K_C=K[:, :n], K_I=K[:, n:], P=P, N_x=N_x, N_u=N_u, poles=poles)

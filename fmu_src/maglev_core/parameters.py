@@ -1,0 +1,96 @@
+"""The maglev x-axis (paper eq. 22) as named scalar parameters.
+
+The FMUs expose the 2x2 model entry by entry (``a11`` ... ``b2``) and the
+diagonal LQ weights; this module turns such a dictionary into the core's
+objects and checks every scalar by its own name, so an error message names
+the parameter a user typed.
+"""
+
+import math
+
+import numpy as np
+
+from .design import lqr_pi
+from .errors import DesignError
+from .law import MODES, SampledLaw
+from .plant import PlantStepper
+
+__all__ = ["MAGLEV", "CONTROLLER_DEFAULTS", "PLANT_DEFAULTS", "model_matrices",
+           "build_controller", "build_plant"]
+
+#: Identified x-axis model, eq. 22: x = [position (m), second state (m/s)], u in N.
+MAGLEV = {"a11": -5.69, "a12": 1.0, "a21": 5477.53, "a22": 0.0, "b1": 0.0, "b2": 3.19}
+
+#: Integral action on the position only (C' = [1 0]).
+C_INT = np.array([[1.0, 0.0]])
+
+CONTROLLER_DEFAULTS = dict(MAGLEV, mode=1, q_pos=2e6, q_vel=1e3, q_int=1e12, r_u=1.0,
+                           Ts=2e-4, xm0_pos=0.0, xm0_vel=0.0)
+PLANT_DEFAULTS = dict(MAGLEV, x0_pos=0.0, x0_vel=0.0)
+
+
+def _finite(params, names):
+    for name in names:
+        value = params[name]
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise DesignError(f"{name}: must be a finite number, got {value!r}")
+
+
+def model_matrices(params):
+    """``(A, B)`` from the entries ``a11, a12, a21, a22, b1, b2``."""
+    _finite(params, ("a11", "a12", "a21", "a22", "b1", "b2"))
+    A = np.array([[params["a11"], params["a12"]], [params["a21"], params["a22"]]], dtype=float)
+    B = np.array([[params["b1"]], [params["b2"]]], dtype=float)
+    return A, B
+
+
+def build_controller(params):
+    """Design and return ``(SampledLaw, PIDesign)`` from the controller parameters.
+
+    ``params`` holds the keys of :data:`CONTROLLER_DEFAULTS`.
+
+    Raises
+    ------
+    DesignError
+        Naming the parameter: r_u <= 0, a negative weight, Ts <= 0, a
+        non-finite entry, an unknown mode, or a model (a11..b2) that cannot be
+        stabilized with integral action.
+    """
+    # Check the scalars, each by its name
+    unknown = set(params) - set(CONTROLLER_DEFAULTS)
+    if unknown:
+        raise DesignError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
+    params = dict(CONTROLLER_DEFAULTS, **params)
+    if params["mode"] not in MODES:
+        raise DesignError(f"mode: must be one of {sorted(MODES)}, got {params['mode']!r}")
+    _finite(params, ("q_pos", "q_vel", "q_int", "r_u", "Ts", "xm0_pos", "xm0_vel"))
+    for name in ("q_pos", "q_vel", "q_int"):
+        if params[name] < 0:
+            raise DesignError(f"{name}: an LQ state weight must be >= 0, got {params[name]!r}")
+    if params["r_u"] <= 0:
+        raise DesignError(f"r_u: the LQ input weight must be > 0, got {params['r_u']!r}")
+    if params["Ts"] <= 0:
+        raise DesignError(f"Ts: the sample period must be > 0, got {params['Ts']!r}")
+    A, B = model_matrices(params)
+
+    # Design, naming the model parameters if it fails
+    try:
+        design = lqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], params["q_int"]],
+                        [[params["r_u"]]])
+        law = SampledLaw(A, B, C_INT, design, params["Ts"], params["mode"],
+                         [params["xm0_pos"], params["xm0_vel"]])
+    except DesignError as exc:
+        raise DesignError(f"model (a11, a12, a21, a22, b1, b2) and weights (q_pos, q_vel, q_int, "
+                          f"r_u): {exc}") from None
+    return law, design
+
+
+def build_plant(params):
+    """Return a :class:`PlantStepper` from the plant parameters (:data:`PLANT_DEFAULTS`)."""
+    unknown = set(params) - set(PLANT_DEFAULTS)
+    if unknown:
+        raise DesignError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
+    params = dict(PLANT_DEFAULTS, **params)
+    _finite(params, ("x0_pos", "x0_vel"))
+    A, B = model_matrices(params)
+    return PlantStepper(A, B, [params["x0_pos"], params["x0_vel"]])

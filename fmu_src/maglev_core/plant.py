@@ -1,0 +1,143 @@
+"""Continuous LTI plant model and its exact zero-order-hold discretization.
+
+.. math::
+
+    \\dot x = A x + B (u + d), \\qquad y = x + n
+
+with ``A`` of shape (n, n) and ``B`` of shape (n, r).
+"""
+
+import numpy as np
+from scipy.linalg import expm
+
+from .errors import DesignError, DimensionError
+
+__all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper"]
+
+
+def as_matrix(name, value, shape=None):
+    """Return ``value`` as a finite 2-D float array, or raise naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Name used in error messages.
+    value : array_like
+        Scalar, 1-D or 2-D numbers. A 1-D array becomes a column.
+    shape : tuple of int, optional
+        Required shape.
+    """
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DesignError(f"{name}: not a numeric array ({exc})") from None
+    if arr.ndim == 0:
+        arr = arr.reshape(1, 1)
+    elif arr.ndim == 1:
+        arr = arr.reshape(-1, 1)
+    elif arr.ndim != 2:
+        raise DimensionError(f"{name}: expected a matrix, got {arr.ndim} dimensions")
+    if shape is not None and arr.shape != tuple(shape):
+        raise DimensionError(f"{name}: expected shape {tuple(shape)}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DesignError(f"{name}: contains a non-finite number (NaN or infinity)")
+    return arr
+
+
+def check_plant(A, B):
+    """Check and convert the plant matrices; return ``(A, B)`` as float arrays.
+
+    Raises
+    ------
+    DimensionError
+        ``A`` not square, or ``B`` with a row count other than ``A``'s.
+    DesignError
+        A non-finite entry.
+    """
+    A = as_matrix("A", A)
+    if A.shape[0] != A.shape[1]:
+        raise DimensionError(f"A: must be square, got shape {A.shape}")
+    B = as_matrix("B", B)
+    if B.shape[0] != A.shape[0]:
+        raise DimensionError(
+            f"B: must have {A.shape[0]} rows (the order of A), got shape {B.shape}")
+    return A, B
+
+
+def check_period(name, value):
+    """Return ``value`` as a float if it is a finite positive period."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name}: not a number ({value!r})") from None
+    if not np.isfinite(value) or value <= 0.0:
+        raise DesignError(f"{name}: must be a finite number > 0, got {value!r}")
+    return value
+
+
+def zoh(A, B, h):
+    """Exact zero-order-hold discretization at period ``h``.
+
+    .. math::
+
+        A_d = e^{A h}, \\qquad B_d = \\int_0^h e^{A \\tau} d\\tau \\, B
+
+    computed as one matrix exponential of the block matrix ``[[A, B], [0, 0]] h``.
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+    Bd : ndarray, shape (n, r)
+    """
+    A, B = check_plant(A, B)
+    h = check_period("h", h)
+    n, r = B.shape
+    M = np.zeros((n + r, n + r))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = expm(M * h)
+    return E[:n, :n], E[:n, n:]
+
+
+class PlantStepper:
+    """Sampled plant: ``x[k+1] = Ad(h) x[k] + Bd(h) (u + d)`` for any step ``h``.
+
+    The discretization is exact for inputs held over the step and cached per
+    step size. The per-step path uses plain Python floats (no numpy on
+    scalars), which is several times faster for the small orders of this
+    field.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, r)
+    x0 : array_like, shape (n,)
+    """
+
+    def __init__(self, A, B, x0):
+        self.A, self.B = check_plant(A, B)
+        self.n, self.r = self.B.shape
+        self.x0 = as_matrix("x0", x0, (self.n, 1)).ravel()
+        self._cache = {}
+        self.reset()
+
+    def reset(self):
+        """Return to the initial state ``x0``."""
+        self.x = [float(v) for v in self.x0]
+
+    def _matrices(self, h):
+        mats = self._cache.get(h)
+        if mats is None:
+            Ad, Bd = zoh(self.A, self.B, h)
+            mats = (tuple(tuple(row) for row in Ad.tolist()),
+                    tuple(tuple(row) for row in Bd.tolist()))
+            self._cache[h] = mats
+        return mats
+
+    def step(self, u, h):
+        """Advance by ``h`` with the input vector ``u`` (length r, u + d) held."""
+        Ad, Bd = self._matrices(h)
+        x = self.x
+        self.x = [sum(a * xj for a, xj in zip(arow, x)) + sum(b * uj for b, uj in zip(brow, u))
+                  for arow, brow in zip(Ad, Bd)]
+        return self.x

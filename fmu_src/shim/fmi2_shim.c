@@ -1,0 +1,227 @@
+/*
+ * FMI 2.0 co-simulation shim in front of pythonfmu's export library.
+ *
+ * This file becomes binaries/linux64/<modelIdentifier>.so of each Python FMU;
+ * pythonfmu's own library travels next to it as libpythonfmu-export.so and is
+ * loaded on the first fmi2Instantiate. Every fmi2 function is forwarded, with
+ * three corrections of pythonfmu 0.7's behaviour that an importer relies on:
+ *
+ *  1. Status. A slave cannot make pythonfmu return fmi2Error: a Python
+ *     exception becomes fmi2Fatal. Our slaves log the reason with status
+ *     fmi2Error and return normally; the shim returns the worst status logged
+ *     during the call if that is worse than what pythonfmu returned.
+ *  2. Logging. pythonfmu calls the logger only when loggingOn is true; the
+ *     shim always enables it inside and forwards warnings, errors and fatal
+ *     messages always, the rest only when the importer asked for logging.
+ *  3. Format strings. pythonfmu passes a message as the printf format; the
+ *     shim passes it to the importer as the argument of "%s".
+ *
+ * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code fmi2_shim.c -ldl
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define INNER_LIBRARY "libpythonfmu-export.so"
+
+/* ---- the inner library ------------------------------------------------- */
+
+#define FMI2_INNER_FUNCTIONS(X) \
+    X(fmi2Instantiate) X(fmi2FreeInstance) X(fmi2SetDebugLogging) \
+    X(fmi2SetupExperiment) X(fmi2EnterInitializationMode) X(fmi2ExitInitializationMode) \
+    X(fmi2Terminate) X(fmi2Reset) \
+    X(fmi2GetReal) X(fmi2GetInteger) X(fmi2GetBoolean) X(fmi2GetString) \
+    X(fmi2SetReal) X(fmi2SetInteger) X(fmi2SetBoolean) X(fmi2SetString) \
+    X(fmi2GetFMUstate) X(fmi2SetFMUstate) X(fmi2FreeFMUstate) \
+    X(fmi2SerializedFMUstateSize) X(fmi2SerializeFMUstate) X(fmi2DeSerializeFMUstate) \
+    X(fmi2GetDirectionalDerivative) \
+    X(fmi2SetRealInputDerivatives) X(fmi2GetRealOutputDerivatives) \
+    X(fmi2DoStep) X(fmi2CancelStep) \
+    X(fmi2GetStatus) X(fmi2GetRealStatus) X(fmi2GetIntegerStatus) \
+    X(fmi2GetBooleanStatus) X(fmi2GetStringStatus)
+
+static struct {
+#define X(name) name##TYPE *name;
+    FMI2_INNER_FUNCTIONS(X)
+#undef X
+    void *handle;
+} inner;
+
+/* Load the library beside this one; on failure write the reason to `why`. */
+static int load_inner(char *why, size_t len)
+{
+    Dl_info info;
+    char path[4096];
+    const char *slash;
+
+    if (inner.handle) return 1;
+    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+        snprintf(why, len, "shim: cannot locate its own binary (dladdr failed)");
+        return 0;
+    }
+    slash = strrchr(info.dli_fname, '/');
+    snprintf(path, sizeof path, "%.*s/%s", slash ? (int)(slash - info.dli_fname) : 1,
+             slash ? info.dli_fname : ".", INNER_LIBRARY);
+    inner.handle = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!inner.handle) {
+        snprintf(why, len, "shim: cannot load %s: %s (a pythonfmu FMU needs a Python "
+                 "process or libpython loaded with RTLD_GLOBAL)", path, dlerror());
+        return 0;
+    }
+#define X(name) \
+    inner.name = (name##TYPE *)dlsym(inner.handle, #name); \
+    if (!inner.name) { snprintf(why, len, "shim: %s lacks %s", path, #name); \
+                       dlclose(inner.handle); inner.handle = NULL; return 0; }
+    FMI2_INNER_FUNCTIONS(X)
+#undef X
+    return 1;
+}
+
+/* ---- one instance ------------------------------------------------------ */
+
+typedef struct {
+    fmi2Component c;                  /* pythonfmu's instance */
+    fmi2CallbackFunctions host;       /* the importer's callbacks */
+    fmi2CallbackFunctions mine;       /* what pythonfmu gets: our logger */
+    fmi2Boolean loggingOn;
+    fmi2Status worst;                 /* worst status logged during the current call */
+} Shim;
+
+static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
+                        fmi2String category, fmi2String message, ...)
+{
+    Shim *s = (Shim *)env;
+    if (status > s->worst) s->worst = status;
+    if (s->host.logger && (s->loggingOn || status >= fmi2Warning))
+        s->host.logger(s->host.componentEnvironment, name, status,
+                       category ? category : "logAll", "%s", message ? message : "");
+}
+
+static fmi2Status settle(Shim *s, fmi2Status returned)
+{
+    fmi2Status status = returned;
+    /* a logged error turns OK, warning or discard into that error */
+    if (s->worst >= fmi2Error && s->worst > status) status = s->worst;
+    return status;
+}
+
+#define S(c) ((Shim *)(c))
+#define FORWARD(c, call) do { S(c)->worst = fmi2OK; return settle(S(c), inner.call); } while (0)
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    char why[4600];
+    Shim *s;
+
+    if (!functions || !functions->logger) return NULL;
+    if (!load_inner(why, sizeof why)) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
+                          "logStatusFatal", "%s", why);
+        return NULL;
+    }
+    s = (Shim *)calloc(1, sizeof *s);
+    if (!s) return NULL;
+    s->host = *functions;
+    s->mine = *functions;
+    s->mine.logger = shim_logger;
+    s->mine.componentEnvironment = s;
+    s->loggingOn = loggingOn;
+    s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
+                                 &s->mine, visible, fmi2True);
+    if (!s->c) {
+        free(s);
+        return NULL;
+    }
+    return s;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (!c) return;
+    inner.fmi2FreeInstance(S(c)->c);
+    free(c);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
+                               const fmi2String categories[])
+{
+    /* pythonfmu filters by category; keep it logging everything and filter here */
+    (void)n; (void)categories;
+    S(c)->loggingOn = loggingOn;
+    return fmi2OK;
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{ FORWARD(c, fmi2SetupExperiment(S(c)->c, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)); }
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{ FORWARD(c, fmi2EnterInitializationMode(S(c)->c)); }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{ FORWARD(c, fmi2ExitInitializationMode(S(c)->c)); }
+fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(c, fmi2Terminate(S(c)->c)); }
+fmi2Status fmi2Reset(fmi2Component c) { FORWARD(c, fmi2Reset(S(c)->c)); }
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{ FORWARD(c, fmi2GetReal(S(c)->c, vr, n, v)); }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
+{ FORWARD(c, fmi2GetInteger(S(c)->c, vr, n, v)); }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
+{ FORWARD(c, fmi2GetBoolean(S(c)->c, vr, n, v)); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
+{ FORWARD(c, fmi2GetString(S(c)->c, vr, n, v)); }
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{ FORWARD(c, fmi2SetReal(S(c)->c, vr, n, v)); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
+{ FORWARD(c, fmi2SetInteger(S(c)->c, vr, n, v)); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
+{ FORWARD(c, fmi2SetBoolean(S(c)->c, vr, n, v)); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
+{ FORWARD(c, fmi2SetString(S(c)->c, vr, n, v)); }
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
+{ FORWARD(c, fmi2GetFMUstate(S(c)->c, state)); }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
+{ FORWARD(c, fmi2SetFMUstate(S(c)->c, state)); }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
+{ FORWARD(c, fmi2FreeFMUstate(S(c)->c, state)); }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
+{ FORWARD(c, fmi2SerializedFMUstateSize(S(c)->c, state, size)); }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
+{ FORWARD(c, fmi2SerializeFMUstate(S(c)->c, state, bytes, size)); }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
+{ FORWARD(c, fmi2DeSerializeFMUstate(S(c)->c, bytes, size, state)); }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vu[], size_t nu,
+                                        const fmi2ValueReference vk[], size_t nk,
+                                        const fmi2Real dvk[], fmi2Real dvu[])
+{ FORWARD(c, fmi2GetDirectionalDerivative(S(c)->c, vu, nu, vk, nk, dvk, dvu)); }
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                       const fmi2Integer order[], const fmi2Real v[])
+{ FORWARD(c, fmi2SetRealInputDerivatives(S(c)->c, vr, n, order, v)); }
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                                        const fmi2Integer order[], fmi2Real v[])
+{ FORWARD(c, fmi2GetRealOutputDerivatives(S(c)->c, vr, n, order, v)); }
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{ FORWARD(c, fmi2DoStep(S(c)->c, t, h, noSetPrior)); }
+fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(c, fmi2CancelStep(S(c)->c)); }
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
+{ FORWARD(c, fmi2GetStatus(S(c)->c, k, v)); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{ FORWARD(c, fmi2GetRealStatus(S(c)->c, k, v)); }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
+{ FORWARD(c, fmi2GetIntegerStatus(S(c)->c, k, v)); }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
+{ FORWARD(c, fmi2GetBooleanStatus(S(c)->c, k, v)); }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
+{ FORWARD(c, fmi2GetStringStatus(S(c)->c, k, v)); }

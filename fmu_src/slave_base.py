@@ -1,0 +1,107 @@
+"""FMI plumbing shared by the two slaves: variable table, protocol checks, errors.
+
+A slave declares its interface as a table of :class:`Var` rows; this module
+registers them with pythonfmu and keeps the units and descriptions that
+``build_fmu.py`` writes into the modelDescription (pythonfmu writes no units).
+
+Error handling: pythonfmu turns any Python exception into fmi2Fatal and drops
+its text unless logging is on. The slaves therefore never let an exception
+escape. They log the reason with status fmi2Error and return normally (or
+False from ``do_step``); the FMU's binary shim (``shim/fmi2_shim.c``) sees the
+error-status message and returns fmi2Error from that call. Once failed, an
+instance stays failed: every later ``do_step`` repeats the reason.
+"""
+
+import math
+from collections import namedtuple
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Status
+from pythonfmu import Integer, Real
+from pythonfmu.default_experiment import DefaultExperiment
+
+Var = namedtuple("Var", "name type causality variability unit description")
+
+#: Units declared by the FMUs: name -> exponents of the SI base units.
+UNIT_DEFINITIONS = {
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m.s": {"m": 1, "s": 1},
+    "s": {"s": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "m/(N.s)": {"kg": -1, "s": 1},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N/(m.s)": {"kg": 1, "s": -3},
+    "m/(N.s2)": {"kg": -1},
+    "1/m2": {"m": -2},
+    "s2/m2": {"m": -2, "s": 2},
+    "1/(m2.s2)": {"m": -2, "s": -2},
+    "1/N2": {"kg": -2, "m": -2, "s": 4},
+}
+
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+
+#: Communication step size and stop time of the DefaultExperiment (5 kHz).
+DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=2e-4)
+
+
+def _initial(var):
+    if var.causality == "parameter":
+        return Fmi2Initial.exact
+    if var.causality in ("output", "calculatedParameter"):
+        return Fmi2Initial.calculated
+    return None
+
+
+class TableSlave(Fmi2Slave):
+    """Base class of the slaves: registers ``VARIABLES`` and checks the protocol."""
+
+    VARIABLES = ()
+    default_experiment = DEFAULT_EXPERIMENT
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.failure = None
+        self.t_next = None
+        for var in self.VARIABLES:
+            cls = Real if var.type == "Real" else Integer
+            self.register_variable(cls(var.name, causality=_CAUSALITY[var.causality],
+                                       variability=_VARIABILITY[var.variability],
+                                       initial=_initial(var), description=var.description))
+
+    def parameters(self):
+        """The current values of the parameters, by name."""
+        return {v.name: getattr(self, v.name) for v in self.VARIABLES if v.causality == "parameter"}
+
+    def fail(self, reason):
+        """Log ``reason`` with status fmi2Error and keep the instance failed."""
+        self.failure = str(reason)
+        self.log(f"{self.instance_name}: {self.failure}", Fmi2Status.error)
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.t_next = float(start_time)
+
+    def check_step(self, t, h):
+        """Reject a step after a failure, at a wrong communication point or with h <= 0."""
+        if self.failure is not None:
+            raise RuntimeError(f"instance is in the error state: {self.failure}")
+        if not (math.isfinite(h) and h > 0.0):
+            raise ValueError(f"expected communicationStepSize > 0, got {h!r}")
+        if self.t_next is None:
+            self.t_next = t
+        if abs(t - self.t_next) > 1e-9 * max(h, abs(t)):
+            raise ValueError(f"expected currentCommunicationPoint = {self.t_next!r}, "
+                             f"got {t!r}")
+
+    def guarded(self, what, action):
+        """Run ``action()``; on any exception log '<what>: <reason>' as an error."""
+        try:
+            action()
+            return True
+        except Exception as exc:  # an escaping exception would be fmi2Fatal
+            self.fail(f"{what}: {exc}")
+            return False
