@@ -1,0 +1,146 @@
+"""Command line of the harness.
+
+    python -m harness demo [--out DIR]          the README's default scenario
+    python -m harness step --mode {multiscale,conventional} [--q-int Q]
+        --amplitude A --duration T [--order {gauss-seidel,jacobi}]
+        [--noise-pos SIGMA] [--noise-vel SIGMA] [--load N@T] --out DIR
+    python -m harness bench                     per-step cost and real-time factor
+
+A failure prints one line, ``harness: <reason>``, exits with status 1 and
+still writes what was computed before it.
+"""
+
+import argparse
+import numpy as np
+import json
+import sys
+from pathlib import Path
+
+from .master import ORDERS, RunError
+from .plots import plot_responses
+from .scenario import Scenario, simulate, window_metrics, write_csv
+from .signals import parse_at
+
+HERE = Path(__file__).resolve().parent.parent
+DEFAULT_FMUS = HERE / "artifacts"
+
+#: The default scenario: white noise of sigma 2.5 nm shows about 18 nm peak-to-peak
+#: over its 1501 samples (the paper's positioning noise, Sec. I).
+DEMO_NOISE_POS = 2.5e-9
+DEMO_LOAD = (0.15, 0.2)
+METRIC_KEYS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_m", "u_peak")
+
+
+def _write(out, result, sc, title):
+    """result.csv, metrics.json and response.png for one run; returns the metrics."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "result.csv", result)
+    metrics = window_metrics(sc, result) if len(result.table) > 1 else {}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if len(result.table) > 1:
+        plot_responses(out / "response.png", [(sc.label(), result)], sc.amplitude, title, sc.loads)
+    return metrics
+
+
+def _run(sc, fmu_dir, out, title):
+    """Simulate and write; on failure write the partial result, then re-raise."""
+    try:
+        result = simulate(sc, fmu_dir, progress=sys.stderr.isatty())
+    except RunError as exc:
+        _write(out, exc.partial, sc, title + " (stopped by a failure)")
+        raise
+    return result, _write(out, result, sc, title)
+
+
+def _table(rows):
+    head = f"{'run':<40}" + "".join(f"{k:>22}" for k in METRIC_KEYS)
+    lines = [head, "-" * len(head)]
+    for label, m in rows:
+        lines.append(f"{label:<40}" + "".join(f"{m.get(k, float('nan')):>22.6g}" for k in METRIC_KEYS))
+    return "\n".join(lines)
+
+
+def cmd_step(args):
+    sc = Scenario(mode=args.mode, amplitude=args.amplitude, duration=args.duration,
+                  q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
+                  noise_vel=args.noise_vel, loads=[parse_at(s) for s in args.load],
+                  seed=args.seed)
+    _, metrics = _run(sc, args.fmus, Path(args.out), f"{args.amplitude:g} m step, {sc.label()}, {sc.order}")
+    print(_table([(sc.label(), metrics)]))
+    print(f"wrote {args.out}/result.csv, metrics.json, response.png")
+
+
+def cmd_demo(args):
+    out = Path(args.out)
+    runs, rows = [], []
+    for mode in ("multiscale", "conventional"):
+        sc = Scenario(mode=mode, amplitude=1e-3, duration=0.3, q_int=1e12,
+                      noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed)
+        result, metrics = _run(sc, args.fmus, out / mode, f"1-mm step, {sc.label()}")
+        runs.append((sc.label(), result))
+        rows.append((sc.label(), metrics))
+    noise = runs[0][1]["plant.n_pos"]
+    plot_responses(out / "response.png", runs, 1e-3,
+                   "1-mm step, multiscale vs conventional optimal PI (q_int = 1e12), "
+                   f"noise {np.ptp(noise) * 1e9:.0f} nm p-p, load step {DEMO_LOAD[1]:g} N",
+                   [DEMO_LOAD])
+    summary = {label.split(" ")[0]: m for label, m in rows}
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"position noise: sigma {DEMO_NOISE_POS * 1e9:g} nm, {np.ptp(noise) * 1e9:.1f} nm "
+          f"peak-to-peak; load step {DEMO_LOAD[1]:g} N at {DEMO_LOAD[0]:g} s")
+    print(_table(rows))
+    for label, m in rows:
+        print(f"{label}: load peak deviation {m['load1_peak_deviation_m'] * 1e6:.2f} µm, "
+              f"recovery to 5 % of the peak {m['load1_recovery_time_s'] * 1e3:.1f} ms")
+    print(f"wrote {out}/response.png and {out}/<mode>/result.csv, metrics.json, response.png")
+
+
+def cmd_bench(args):
+    from .bench import bench
+
+    bench(args.fmus, duration=args.duration, repeat=args.repeat)
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="python -m harness", description=__doc__.split("\n\n")[0])
+    p.add_argument("--fmus", default=str(DEFAULT_FMUS), help="folder with the built FMUs")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("step", help="one setpoint step of the closed loop")
+    s.add_argument("--mode", choices=("multiscale", "conventional"), required=True)
+    s.add_argument("--q-int", type=float, default=1e12, help="LQ integral weight (default 1e12)")
+    s.add_argument("--amplitude", type=float, required=True, help="step size in m")
+    s.add_argument("--duration", type=float, required=True, help="simulated time in s")
+    s.add_argument("--order", choices=ORDERS, default="gauss-seidel")
+    s.add_argument("--noise-pos", type=float, default=0.0, help="position noise sigma in m")
+    s.add_argument("--noise-vel", type=float, default=0.0, help="velocity noise sigma in m/s")
+    s.add_argument("--load", action="append", default=[], metavar="N@T",
+                   help="load step of N newtons at T seconds (repeatable)")
+    s.add_argument("--seed", type=int, default=0, help="noise seed")
+    s.add_argument("--out", required=True)
+    s.set_defaults(func=cmd_step)
+
+    d = sub.add_parser("demo", help="the default scenario: multiscale vs conventional")
+    d.add_argument("--out", default=str(HERE / "artifacts" / "demo"))
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=cmd_demo)
+
+    b = sub.add_parser("bench", help="cost per communication step and real-time factor")
+    b.add_argument("--duration", type=float, default=1.0)
+    b.add_argument("--repeat", type=int, default=3)
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (RunError, FileNotFoundError, ValueError, KeyError) as exc:
+        print(f"harness: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,198 @@
+"""One FMU instance driven through fmpy: extract, value references by name, lifecycle.
+
+The harness knows an FMU only through its modelDescription, as FMPy and
+libcosim do. Set-up and teardown use fmpy's :class:`~fmpy.fmi2.FMU2Slave`;
+the per-step calls (``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``) are bound
+once to plain ctypes prototypes that take raw addresses, so the master can
+read and write its record arrays in place.
+"""
+
+import ctypes
+import os
+import shutil
+import tempfile
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+from fmpy import calloc, free
+from fmpy.logging import addLoggerProxy
+
+__all__ = ["FmuError", "Fmu"]
+
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+_SET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                        ctypes.c_void_p)
+_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                         ctypes.c_int)
+
+
+class FmuError(RuntimeError):
+    """An FMI call returned a status worse than warning.
+
+    The message names the instance, the function, the status and the FMU's
+    last log message (its reason).
+    """
+
+    def __init__(self, instance, function, status, reason):
+        label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
+        text = f"{instance}: {function} returned fmi2{label.capitalize()}"
+        if reason:
+            text += f": {reason}"
+        super().__init__(text)
+        self.instance, self.function, self.status, self.reason = instance, function, status, reason
+
+
+class Fmu:
+    """An instantiated co-simulation FMU.
+
+    Parameters
+    ----------
+    path : str or Path
+        The .fmu file.
+    instance_name : str
+    parameters : dict, optional
+        Start values by variable name (parameters and inputs), set in
+        initialization mode before it ends.
+    logging : bool
+        Pass ``loggingOn`` to the FMU; warnings and errors are recorded either way.
+    """
+
+    def __init__(self, path, instance_name, parameters=None, logging=False):
+        self.path = str(path)
+        self.name = instance_name
+        self.md = read_model_description(self.path)
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.messages = []
+        self._tmp = tempfile.mkdtemp(prefix=f"fmu_{instance_name}_")
+        self.unzipdir = extract(self.path, self._tmp)
+        self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                instanceName=instance_name)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(self._callbacks))   # formats the variadic message in C
+        self.parameters = dict(parameters or {})
+        self.logging = bool(logging)
+        unknown = set(self.parameters) - set(self.variables)
+        if unknown:
+            raise KeyError(f"{instance_name}: no variable(s) {', '.join(sorted(unknown))} "
+                           f"in {os.path.basename(self.path)}")
+        self._instantiated = False
+        self._initialized = False
+        dll = self._slave.dll
+        self._set_real = _SET(("fmi2SetReal", dll))
+        self._get_real = _SET(("fmi2GetReal", dll))
+        self._do_step = _STEP(("fmi2DoStep", dll))
+        self.component = None
+
+    # -- logging and errors --------------------------------------------------
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
+
+    def last_reason(self):
+        """The latest message with status warning or worse, or ''."""
+        for status, _, text in reversed(self.messages):
+            if status >= 1:
+                return text
+        return ""
+
+    def _check(self, function, status):
+        if status > 1:
+            raise FmuError(self.name, function, status, self.last_reason())
+
+    def _call(self, function, *args):
+        try:
+            getattr(self._slave, function)(*args)
+        except FMICallException as exc:
+            raise FmuError(self.name, f"fmi2{function[0].upper()}{function[1:]}", exc.status,
+                           self.last_reason()) from None
+
+    # -- lifecycle -----------------------------------------------------------
+
+    def vr(self, name):
+        """Value reference of a variable, by name."""
+        try:
+            return self.variables[name].valueReference
+        except KeyError:
+            raise KeyError(f"{self.name}: no variable {name!r}") from None
+
+    def initialize(self, start_time, step_size=None, start_values=None):
+        """Instantiate, set start values, enter and exit initialization mode.
+
+        Raises :class:`FmuError` with the FMU's reason if a call fails (for
+        example an invalid parameter refused when initialization ends).
+        """
+        try:
+            self._slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging)
+        except Exception:
+            raise FmuError(self.name, "fmi2Instantiate", 4, self.last_reason()) from None
+        self.component = self._slave.component
+        self._instantiated = True
+        self._call("setupExperiment", None, start_time)
+        self._call("enterInitializationMode")
+        values = dict(self.parameters, **(start_values or {}))
+        for name, value in values.items():
+            var = self.variables[name]
+            if var.type == "Real":
+                self._call("setReal", [var.valueReference], [float(value)])
+            elif var.type in ("Integer", "Enumeration"):
+                self._call("setInteger", [var.valueReference], [int(value)])
+            elif var.type == "Boolean":
+                self._call("setBoolean", [var.valueReference], [bool(value)])
+            else:
+                self._call("setString", [var.valueReference], [str(value)])
+        self._call("exitInitializationMode")
+        self._initialized = True
+
+    def get(self, names):
+        """Values of Real or Integer variables, by name, as a list."""
+        out = []
+        for name in names:
+            var = self.variables[name]
+            if var.type == "Real":
+                out.append(self._slave.getReal([var.valueReference])[0])
+            else:
+                out.append(self._slave.getInteger([var.valueReference])[0])
+        return out
+
+    def close(self):
+        """Terminate (if initialized), free the instance and delete the extracted files.
+
+        Never raises: teardown after a failure must not hide the failure.
+        """
+        try:
+            if self._initialized:
+                try:
+                    self._slave.terminate()
+                except FMICallException:
+                    pass
+            if self._instantiated:
+                self._slave.freeInstance()
+        finally:
+            self._instantiated = self._initialized = False
+            shutil.rmtree(self._tmp, ignore_errors=True)
+
+    # -- per-step calls on raw addresses ----------------------------------------
+
+    def set_real_at(self, vrs, address, n):
+        """``fmi2SetReal`` of ``n`` values read from the float64 buffer at ``address``."""
+        self._check("fmi2SetReal", self._set_real(self.component, vrs, n, address))
+
+    def get_real_at(self, vrs, address, n):
+        """``fmi2GetReal`` of ``n`` values written to the float64 buffer at ``address``."""
+        self._check("fmi2GetReal", self._get_real(self.component, vrs, n, address))
+
+    def do_step(self, t, h):
+        self._check("fmi2DoStep", self._do_step(self.component, t, h, 1))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

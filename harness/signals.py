@@ -1,0 +1,77 @@
+"""Input signals as data: seeded arrays indexed by the step counter k.
+
+Every function returns the samples at ``t_k = t0 + k h`` for ``k = 0..n-1``.
+Randomness comes from :class:`numpy.random.SeedSequence`, one child per
+channel, so the same seed gives the same noise whatever else is drawn.
+"""
+
+import numpy as np
+from scipy import signal as sps
+
+__all__ = ["times", "steps", "white_noise", "band_limited_noise", "parse_at"]
+
+
+def times(n, h, t0=0.0):
+    """``t0 + k h`` for ``k = 0..n-1``, from the integer counter."""
+    return t0 + np.arange(n) * h
+
+
+def steps(n, h, changes, initial=0.0, t0=0.0):
+    """Piecewise-constant signal: ``initial``, then ``value`` from each ``(time, value)`` on.
+
+    A change at ``time`` applies from the first sample with ``t_k >= time``
+    (with a tolerance of 1e-9 h for the rounding of ``t_k``).
+    """
+    t = times(n, h, t0)
+    out = np.full(n, float(initial))
+    for at, value in sorted(changes):
+        out[t >= at - 1e-9 * h] = float(value)
+    return out
+
+
+def load_steps(n, h, loads, t0=0.0):
+    """Sum of load steps ``(time, magnitude)``: each adds ``magnitude`` from ``time`` on."""
+    t = times(n, h, t0)
+    out = np.zeros(n)
+    for at, value in loads:
+        out[t >= at - 1e-9 * h] += float(value)
+    return out
+
+
+def _rng(seed, channel):
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(channel + 1)[channel])
+
+
+def white_noise(n, sigma, seed, channel=0):
+    """Zero-mean white Gaussian samples of standard deviation ``sigma``."""
+    if sigma < 0:
+        raise ValueError(f"noise standard deviation must be >= 0, got {sigma!r}")
+    return sigma * _rng(seed, channel).standard_normal(n)
+
+
+def band_limited_noise(n, h, sigma, cutoff_hz, seed, channel=0, order=2):
+    """Gaussian noise through a Butterworth low-pass, scaled to the stationary ``sigma``.
+
+    The filter starts from its stationary state (no start-up transient); the
+    scale uses the filter's impulse-response energy.
+    """
+    if sigma < 0:
+        raise ValueError(f"noise standard deviation must be >= 0, got {sigma!r}")
+    nyquist = 0.5 / h
+    if not 0 < cutoff_hz < nyquist:
+        raise ValueError(f"cutoff must lie in (0, {nyquist:g}) Hz, got {cutoff_hz!r}")
+    sos = sps.butter(order, cutoff_hz / nyquist, output="sos")
+    impulse = sps.sosfilt(sos, np.r_[1.0, np.zeros(20 * int(nyquist / cutoff_hz) + 1000)])
+    gain = np.sqrt(np.sum(impulse ** 2))
+    warm = 10 * int(nyquist / cutoff_hz) + 100
+    w = _rng(seed, channel).standard_normal(n + warm)
+    return sigma / gain * sps.sosfilt(sos, w)[warm:]
+
+
+def parse_at(text):
+    """Parse ``'VALUE@TIME'`` (as in ``--load 0.2@0.15``) into ``(time, value)``."""
+    try:
+        value, at = text.split("@")
+        return float(at), float(value)
+    except ValueError:
+        raise ValueError(f"expected VALUE@TIME, for example 0.2@0.15, got {text!r}") from None
