@@ -9,6 +9,8 @@ from maglev_core import PLANT_DEFAULTS, build_plant
 
 from slave_base import TableSlave, Var
 
+INF = float("inf")
+
 
 class MaglevPlant(TableSlave):
     author = "multiscale-fmu project"
@@ -57,11 +59,20 @@ class MaglevPlant(TableSlave):
         self.y_vel = self.x_vel + self.n_vel
 
     def do_step(self, current_time, step_size):
-        return self.guarded("fmi2DoStep", lambda: self._step(current_time, step_size))
+        try:
+            self._step(current_time, step_size)
+            return True
+        except Exception as exc:  # an escaping exception would be fmi2Fatal
+            self.fail(f"fmi2DoStep: {exc}")
+            return False
 
     def _step(self, t, h):
         self.check_step(t, h)
         if self.plant is None:
             raise RuntimeError("fmi2DoStep before initialization ended")
-        self._outputs(self.plant.step((self.u + self.d,), h))
+        force = self.u + self.d
+        if not (-INF < force < INF and -INF < self.n_pos + self.n_vel < INF):
+            raise ValueError(f"inputs must be finite, got u = {self.u!r}, d = {self.d!r}, "
+                             f"n_pos = {self.n_pos!r}, n_vel = {self.n_vel!r}")
+        self._outputs(self.plant.step((force,), h))
         self.t_next = t + h

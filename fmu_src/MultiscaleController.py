@@ -11,6 +11,7 @@ from slave_base import TableSlave, Var
 
 D = CONTROLLER_DEFAULTS
 NAN = float("nan")
+INF = float("inf")
 
 
 class MultiscaleController(TableSlave):
@@ -72,14 +73,22 @@ class MultiscaleController(TableSlave):
         self.xm_pos, self.xm_vel, self.xi = self.law.s
 
     def do_step(self, current_time, step_size):
-        return self.guarded("fmi2DoStep", lambda: self._step(current_time, step_size))
+        try:
+            self._step(current_time, step_size)
+            return True
+        except Exception as exc:  # an escaping exception would be fmi2Fatal
+            self.fail(f"fmi2DoStep: {exc}")
+            return False
 
     def _step(self, t, h):
         self.check_step(t, h)
         if self.law is None:
             raise RuntimeError("fmi2DoStep before initialization ended")
-        law, r, y = self.law, (self.r,), (self.y_pos, self.y_vel)
+        w = [self.r, self.y_pos, self.y_vel]
+        if not -INF < self.r + self.y_pos + self.y_vel < INF:
+            raise ValueError(f"inputs must be finite, got r = {self.r!r}, "
+                             f"y_pos = {self.y_pos!r}, y_vel = {self.y_vel!r}")
         for _ in range(self.clock.due(t, h)):
-            law.sample(r, y)
+            self.law.sample(w)
         self._outputs()
         self.t_next = t + h

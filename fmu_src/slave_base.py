@@ -73,6 +73,24 @@ class TableSlave(Fmi2Slave):
                                        variability=_VARIABILITY[var.variability],
                                        initial=_initial(var), description=var.description))
 
+        self._names = {vr: var.name for vr, var in self.vars.items()}
+        self._reals = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
+
+    # pythonfmu's get_real/set_real check the type of every variable and call a
+    # lambda per value; these do the same by a look-up in a dict of names.
+    def get_real(self, vrs):
+        try:
+            return [getattr(self, self._reals[vr]) for vr in vrs]
+        except KeyError as exc:
+            raise TypeError(f"valueReference {exc.args[0]} is not a Real variable") from None
+
+    def set_real(self, vrs, values):
+        reals = self._reals
+        for vr, value in zip(vrs, values):
+            if vr not in reals:
+                raise TypeError(f"valueReference {vr} is not a Real variable")
+            setattr(self, reals[vr], value)
+
     def parameters(self):
         """The current values of the parameters, by name."""
         return {v.name: getattr(self, v.name) for v in self.VARIABLES if v.causality == "parameter"}
@@ -89,11 +107,11 @@ class TableSlave(Fmi2Slave):
         """Reject a step after a failure, at a wrong communication point or with h <= 0."""
         if self.failure is not None:
             raise RuntimeError(f"instance is in the error state: {self.failure}")
-        if not (math.isfinite(h) and h > 0.0):
+        if not 0.0 < h < math.inf:
             raise ValueError(f"expected communicationStepSize > 0, got {h!r}")
         if self.t_next is None:
             self.t_next = t
-        if abs(t - self.t_next) > 1e-9 * max(h, abs(t)):
+        elif abs(t - self.t_next) > 1e-9 * (h + abs(t)):
             raise ValueError(f"expected currentCommunicationPoint = {self.t_next!r}, "
                              f"got {t!r}")
 

@@ -23,10 +23,12 @@ __all__ = ["FmuError", "Fmu"]
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
-_SET = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
-                        ctypes.c_void_p)
-_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                         ctypes.c_int)
+# PYFUNCTYPE keeps the GIL during the call: a pythonfmu FMU takes it at once
+# anyway, and handing it over costs more than the rest of a set/get call.
+_SET = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                         ctypes.c_void_p)
+_STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                          ctypes.c_int)
 
 
 class FmuError(RuntimeError):

@@ -19,6 +19,7 @@ signal.
 
 import ctypes
 import sys
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +49,7 @@ class Result:
     order: str
     h: float
     messages: dict = field(default_factory=dict)
+    step_wall_s: float = float("nan")     # wall time of the stepping loop alone
 
     def __getitem__(self, name):
         return self.table[name]
@@ -172,6 +174,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
                   [(col, src.out_flat, src.n_out, scol, lag) for col, src, scol, lag in p.links])
                  for p in sequence]
         state = [-1]
+        wall0 = time.perf_counter()
         for k in range(n_steps):
             t = t0 + k * h
             for (fmu, comp, set_real, do_step, get_real, in_vrs, out_vrs, n_in, n_out,
@@ -190,6 +193,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
                     fmu._check("fmi2GetReal", s)
             if progress:
                 _progress(k + 1, n_steps, state)
+        step_wall = time.perf_counter() - wall0
         if progress:
             sys.stderr.write("\n")
     except FmuError as exc:
@@ -201,7 +205,9 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     finally:
         for f in fmus:
             f.close()
-    return _result(_table(sequence, t0, h, n_steps), order, h, fmus)
+    result = _result(_table(sequence, t0, h, n_steps), order, h, fmus)
+    result.step_wall_s = step_wall
+    return result
 
 
 def _result(table, order, h, fmus):

@@ -109,12 +109,12 @@ class SampledLaw:
         """Integral state, the value for the next sample."""
         return self.s[self.n:]
 
-    def sample(self, r, y):
-        """One sample: command ``u[k]`` from ``r[k]`` (p values) and ``y[k]`` (n values).
+    def sample(self, w):
+        """One sample: command ``u[k]`` from ``w = [r[k]; y[k]]`` (a list of p + n floats).
 
         Updates the state to ``s[k+1]`` and returns ``u[k]`` (a list of r floats).
         """
-        z = self.s + list(r) + list(y)
+        z = self.s + w
         out = [sum(map(mul, row, z)) for row in self._rows]
         self.u = out[:self.r]
         self.s = out[self.r:]
@@ -131,13 +131,16 @@ class SampleClock:
     def __init__(self, t0, Ts):
         self.t0 = float(t0)
         self.Ts = check_period("Ts", Ts)
+        self.eps = 1e-6 * self.Ts
         self.j = 0
+        self.t_next = self.t0
 
     def due(self, t, h):
         """Number of samples to take in ``[t, t + h)``; advances the counter."""
-        eps = 1e-6 * self.Ts
         count = 0
-        while self.t0 + self.j * self.Ts < t + h - eps:
+        end = t + h - self.eps
+        while self.t_next < end:
             self.j += 1
+            self.t_next = self.t0 + self.j * self.Ts
             count += 1
         return count

@@ -7,6 +7,8 @@
 with ``A`` of shape (n, n) and ``B`` of shape (n, r).
 """
 
+from operator import mul
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -125,19 +127,17 @@ class PlantStepper:
         """Return to the initial state ``x0``."""
         self.x = [float(v) for v in self.x0]
 
-    def _matrices(self, h):
-        mats = self._cache.get(h)
-        if mats is None:
+    def rows(self, h):
+        """Rows of ``[Ad(h) | Bd(h)]`` as tuples of floats, computed once per ``h``."""
+        rows = self._cache.get(h)
+        if rows is None:
             Ad, Bd = zoh(self.A, self.B, h)
-            mats = (tuple(tuple(row) for row in Ad.tolist()),
-                    tuple(tuple(row) for row in Bd.tolist()))
-            self._cache[h] = mats
-        return mats
+            rows = tuple(tuple(row) for row in np.hstack([Ad, Bd]).tolist())
+            self._cache[h] = rows
+        return rows
 
     def step(self, u, h):
         """Advance by ``h`` with the input vector ``u`` (length r, u + d) held."""
-        Ad, Bd = self._matrices(h)
-        x = self.x
-        self.x = [sum(a * xj for a, xj in zip(arow, x)) + sum(b * uj for b, uj in zip(brow, u))
-                  for arow, brow in zip(Ad, Bd)]
+        z = self.x + list(u)
+        self.x = [sum(map(mul, row, z)) for row in self.rows(h)]
         return self.x

@@ -1,0 +1,131 @@
+"""Benchmark: the co-simulation of the two FMUs against a pure-Python loop.
+
+``python -m harness bench`` runs the default closed loop (1-mm step,
+multiscale, Gauss-Seidel, h = 200 us) for 1 s of simulated time, several
+times, and prints the best wall time, microseconds per communication step,
+the real-time factor (simulated time / wall time), the peak of Python
+allocations during the run (tracemalloc) and the process's peak resident
+memory, each next to a baseline: a plain-float Python loop of the same
+sampled-data equations, run in the same process, with the gains read back
+from the controller FMU's calculated parameters and the ZOH matrices from
+scipy. The baseline's final state is compared with the FMUs' as a sanity
+check. Figures are ratios against the baseline, so they travel between
+machines better than absolute times.
+"""
+
+import resource
+import time
+import tracemalloc
+
+import numpy as np
+from scipy.linalg import expm
+
+from .fmu import Fmu
+from .scenario import H, Scenario, fmu_paths, simulate
+
+__all__ = ["bench", "baseline_loop"]
+
+
+def _zoh(A, B, h):
+    M = np.zeros((3, 3))
+    M[:2, :2], M[:2, 2] = A, B
+    E = expm(M * h)
+    return E[:2, :2].tolist(), E[:2, 2].tolist()
+
+
+def baseline_loop(gains, A, B, r, n_steps, h=H):
+    """Multiscale law and plant, Gauss-Seidel, as a plain-float loop; returns x(t_N)."""
+    k_pos, k_vel, k_int, n_u = gains
+    (a11, a12), (a21, a22) = _zoh(A, B, h)[0]
+    b1, b2 = _zoh(A, B, h)[1]
+    # feedforward: u_R = N_u r, and the first row of A x_R + B u_R = 0 gives v_R
+    u_r = n_u * r
+    v_r = -(A[0][0] * r + B[0] * u_r) / A[0][1]
+    xp, vp, xm, vm, xi = 0.0, 0.0, 0.0, 0.0, 0.0
+    for _ in range(n_steps):
+        u = u_r + k_pos * (r - xp) + k_vel * (v_r - vp) - k_int * xi
+        um = u_r + k_pos * (r - xm) + k_vel * (v_r - vm)
+        xi += h * (xp - xm)
+        xm, vm = a11 * xm + a12 * vm + b1 * um, a21 * xm + a22 * vm + b2 * um
+        xp, vp = a11 * xp + a12 * vp + b1 * u, a21 * xp + a22 * vp + b2 * u
+    return xp, vp
+
+
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def _peak_alloc(fn):
+    """Peak of Python allocations during ``fn()`` (a separate, untimed run)."""
+    tracemalloc.start()
+    fn()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak
+
+
+def bench(fmu_dir, duration=1.0, repeat=3):
+    """Run the benchmark and print its figures; returns them as a dict."""
+    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration)
+    n = sc.n_steps
+    paths = fmu_paths(fmu_dir)
+    probe = Fmu(paths["MultiscaleController"], "probe")
+    try:
+        probe.initialize(0.0)
+        gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
+        model = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
+    finally:
+        probe.close()
+    A = [[model[0], model[1]], [model[2], model[3]]]
+    B = [model[4], model[5]]
+
+    def cosim():
+        return simulate(sc, fmu_dir)
+
+    def baseline():
+        return baseline_loop(gains, A, B, sc.amplitude, n)
+
+    fmu_runs = [_timed(cosim) for _ in range(repeat)]
+    base_runs = [_timed(baseline) for _ in range(repeat)]
+    fmu_wall = min(w for _, w in fmu_runs)
+    step_wall = min(r.step_wall_s for r, _ in fmu_runs)
+    base_wall = min(w for _, w in base_runs)
+    fmu_peak, base_peak = _peak_alloc(cosim), _peak_alloc(baseline)
+    # the table ends at t_(n-1), reached by the baseline in n - 1 steps
+    x_end = fmu_runs[-1][0]["plant.x_pos"][-1]
+    x_base = baseline_loop(gains, A, B, sc.amplitude, n - 1)[0]
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+    f = {
+        "steps": n,
+        "fmu_wall_s": fmu_wall,
+        "fmu_realtime_factor": duration / fmu_wall,
+        "fmu_step_us": step_wall / n * 1e6,
+        "fmu_step_realtime_factor": duration / step_wall,
+        "baseline_wall_s": base_wall,
+        "baseline_step_us": base_wall / n * 1e6,
+        "time_ratio_fmu_over_baseline": fmu_wall / base_wall,
+        "step_time_ratio_fmu_over_baseline": step_wall / base_wall,
+        "fmu_python_peak_kib": fmu_peak / 1024.0,
+        "baseline_python_peak_kib": base_peak / 1024.0,
+        "memory_ratio_fmu_over_baseline": fmu_peak / max(base_peak, 1),
+        "process_peak_rss_mib": rss,
+        "final_position_difference_m": abs(x_end - x_base),
+    }
+    print(f"benchmark: {duration:g} s of closed loop at {1 / H:g} Hz = {n} communication "
+          f"steps, best of {repeat}, one core")
+    print(f"  FMUs, whole run (extract, instantiate, design, step, free)"
+          f"  {fmu_wall * 1e3:8.1f} ms   real-time factor {f['fmu_realtime_factor']:6.1f}")
+    print(f"  FMUs, stepping loop only   {f['fmu_step_us']:7.2f} us/step"
+          f"   {step_wall * 1e3:8.1f} ms   real-time factor {f['fmu_step_realtime_factor']:6.1f}")
+    print(f"  pure-Python baseline       {f['baseline_step_us']:7.2f} us/step"
+          f"   {base_wall * 1e3:8.1f} ms   real-time factor {duration / base_wall:6.1f}")
+    print(f"  time ratio FMUs / baseline: whole run {f['time_ratio_fmu_over_baseline']:.1f}, "
+          f"stepping {f['step_time_ratio_fmu_over_baseline']:.1f}")
+    print(f"  peak Python allocations: FMUs {f['fmu_python_peak_kib']:.1f} KiB, baseline "
+          f"{f['baseline_python_peak_kib']:.1f} KiB, ratio {f['memory_ratio_fmu_over_baseline']:.0f}")
+    print(f"  process peak RSS {rss:.1f} MiB")
+    print(f"  final position, FMUs vs baseline: |difference| {f['final_position_difference_m']:.3g} m")
+    return f
