@@ -1,0 +1,174 @@
+"""The control core (FMI-free) against python-control and exact properties."""
+
+import control as ct
+import numpy as np
+import pytest
+
+import oracle
+from maglev_core import (CONVENTIONAL, MULTISCALE, DesignError, DimensionError, PlantStepper,
+                         SampleClock, SampledLaw, build_controller, build_plant, feedforward,
+                         lqr_pi, zoh)
+
+A, B, CP, TS = oracle.A, oracle.B, oracle.CP, oracle.TS
+Q = [2e6, 1e3, 1e12]
+
+
+def rel_err(a, b):
+    return np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("q_int", [1e8, 1e12, 1e14])
+def test_gains_match_python_control_lqr(q_int):
+    KC, KI, _, _ = oracle.gains(q_int)
+    d = lqr_pi(A, B, CP, [2e6, 1e3, q_int], [[1.0]])
+    assert rel_err(d.K_C, KC) < 1e-9
+    assert rel_err(d.K_I, KI) < 1e-9
+    assert np.all(d.poles.real < 0)
+    # K_I = sqrt(q_int / r_u) for this plant: an exact property of the scalar-input LQ design
+    assert d.K_I[0, 0] == pytest.approx(np.sqrt(q_int), rel=1e-9)
+
+
+def test_feedforward_is_the_equilibrium():
+    Nx, Nu = feedforward(A, B, CP)
+    r = 1e-3
+    assert np.allclose(A @ Nx * r + B @ Nu * r, 0.0, atol=1e-15)
+    assert (CP @ Nx)[0, 0] == pytest.approx(1.0, rel=1e-15)
+    assert Nx[1, 0] == pytest.approx(5.69, rel=1e-12)          # x_vel = 5.69 x_pos at rest
+    assert Nu[0, 0] == pytest.approx(-5477.53 / 3.19, rel=1e-12)
+
+
+@pytest.mark.parametrize("h", [2e-4, 5e-5, 1e-3])
+def test_zoh_matches_python_control(h):
+    Ad, Bd = zoh(A, B, h)
+    d = ct.c2d(ct.ss(A, B, np.eye(2), 0), h, "zoh")
+    assert rel_err(Ad, d.A) < 1e-12
+    assert rel_err(Bd, d.B) < 1e-12
+
+
+def loop(mode, r, n, order="gauss-seidel", h=TS, q_int=1e12, plant_params=None, **ctrl):
+    """Core steppers in closed loop: returns x_p, xi rows for k = 0..n-1."""
+    law, _ = build_controller(dict(mode=mode, q_int=q_int, **ctrl))
+    plant = build_plant(plant_params or {})
+    clock = SampleClock(0.0, law.Ts)
+    xs, xis, u_prev = [], [], [0.0]
+    for k in range(n):
+        xs.append(list(plant.x))
+        xis.append(law.xi[0])
+        y = list(plant.x)
+        for _ in range(clock.due(k * h, h)):
+            law.sample([r] + y)
+        u = law.u if order == "gauss-seidel" else u_prev
+        u_prev = list(law.u)
+        plant.step(u, h)
+    return np.array(xs), np.array(xis)
+
+
+@pytest.mark.parametrize("mode", ["multiscale", "conventional"])
+@pytest.mark.parametrize("order", ["gauss-seidel", "jacobi"])
+def test_closed_loop_matches_hand_built_matrix(mode, order):
+    n = 1500
+    ref = oracle.simulate(mode, 1e-3, n, order)
+    xs, xis = loop(MULTISCALE if mode == "multiscale" else CONVENTIONAL, 1e-3, n, order)
+    assert rel_err(xs[:, 0], ref[:, 0]) < 1e-9
+    assert rel_err(xs[:, 1], ref[:, 1]) < 1e-9
+    if mode == "conventional":
+        assert rel_err(xis, ref[:, 4]) < 1e-9
+    # the loop is stable: the position settles at the setpoint
+    assert xs[-1, 0] == pytest.approx(1e-3, rel=1e-6)
+
+
+def test_nominal_multiscale_keeps_integral_at_zero():
+    """Eq. 18: model and plant equal and starting together -> x_m = x_p, xi = 0."""
+    n = 1500
+    xs, xis = loop(MULTISCALE, 1e-3, n)
+    _, xis_conv = loop(CONVENTIONAL, 1e-3, n)
+    assert np.max(np.abs(xis)) < 1e-12 * np.max(np.abs(xis_conv))
+    law, _ = build_controller({"mode": MULTISCALE})
+    plant = build_plant({})
+    for _ in range(n):
+        law.sample([1e-3] + list(plant.x))
+        plant.step(law.u, TS)
+        assert np.allclose(law.xm, plant.x, rtol=1e-12, atol=1e-20)
+
+
+def test_responses_are_scale_invariant():
+    """100-nm and 1-mm steps, normalized, agree (the loop is linear)."""
+    big, _ = loop(MULTISCALE, 1e-3, 1000)
+    small, _ = loop(MULTISCALE, 100e-9, 1000)
+    assert rel_err(small[:, 0] / 100e-9, big[:, 0] / 1e-3) < 1e-9
+
+
+def test_controller_samples_only_at_its_instants():
+    """A communication step h = Ts/4 gives the same samples as h = Ts."""
+    n = 400
+    coarse, _ = loop(MULTISCALE, 1e-3, n)
+    fine, _ = loop(MULTISCALE, 1e-3, 4 * n, h=TS / 4)
+    assert rel_err(fine[::4, 0], coarse[:, 0]) < 1e-9
+
+
+def test_plant_is_exact_for_any_step():
+    p1, p2 = PlantStepper(A, B, [1e-6, 0.0]), PlantStepper(A, B, [1e-6, 0.0])
+    for _ in range(10):
+        p1.step([0.5], 1e-4)
+    p2.step([0.5], 1e-3)
+    assert rel_err(p1.x, p2.x) < 1e-10
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(R=[[0.0]]), "R: must be positive definite"),
+    (dict(R=[[-1.0]]), "R: must be positive definite"),
+    (dict(Q=[2e6, -1e3, 1e12]), "Q: must be positive semi-definite"),
+    (dict(Q=[[1, 2, 0], [0, 1, 0], [0, 0, 1]]), "Q: must be symmetric"),
+    (dict(B=[[0.0], [0.0]]), r"\(A~, B~\): not stabilizable"),
+    (dict(B=[[0.0], [0.0], [1.0]]), "B: must have 2 rows"),
+    (dict(A=[[1.0, 2.0, 3.0]]), "A: must be square"),
+    (dict(Q=[1.0, 2.0]), "Q: expected shape"),
+    (dict(A=[[np.nan, 1.0], [5477.53, 0.0]]), "A: contains a non-finite number"),
+])
+def test_invalid_designs_raise_named_errors(kwargs, match):
+    args = dict(A=A, B=B, Cp=CP, Q=Q, R=[[1.0]])
+    args.update(kwargs)
+    with pytest.raises(DesignError, match=match):
+        lqr_pi(**args)
+
+
+def test_dimension_error_is_a_design_error():
+    with pytest.raises(DimensionError):
+        lqr_pi(A, B, [[1.0, 0.0, 0.0]], Q, [[1.0]])
+
+
+def test_no_setpoint_equilibrium_is_refused():
+    # a zero at s = 0 on the integrated output: C' x_R = r has no equilibrium
+    A0 = np.array([[0.0, 1.0], [0.0, -1.0]])
+    with pytest.raises(DesignError, match="singular"):
+        feedforward(A0, np.array([[1.0], [0.0]]), [[0.0, 1.0]])
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"r_u": 0.0}, "r_u: the LQ input weight must be > 0"),
+    ({"r_u": -1.0}, "r_u: the LQ input weight must be > 0"),
+    ({"Ts": 0.0}, "Ts: the sample period must be > 0"),
+    ({"Ts": -2e-4}, "Ts: the sample period must be > 0"),
+    ({"q_pos": float("nan")}, "q_pos: must be a finite number"),
+    ({"a21": float("inf")}, "a21: must be a finite number"),
+    ({"q_int": -1.0}, "q_int: an LQ state weight must be >= 0"),
+    ({"mode": 7}, "mode: must be one of"),
+    ({"b1": 0.0, "b2": 0.0}, "not stabilizable"),
+    ({"gain": 1.0}, "unknown parameter"),
+])
+def test_controller_parameters_are_checked_by_name(params, match):
+    with pytest.raises(DesignError, match=match):
+        build_controller(params)
+
+
+def test_laws_have_the_documented_matrices():
+    """Mode 1's integral is driven by y - x_m, mode 0's by y - r."""
+    d = lqr_pi(A, B, CP, Q, [[1.0]])
+    ms = SampledLaw(A, B, CP, d, TS, MULTISCALE, [0.0, 0.0])
+    cv = SampledLaw(A, B, CP, d, TS, CONVENTIONAL, [0.0, 0.0])
+    for law in (ms, cv):
+        law.sample([1e-3, 2e-4, 0.0])
+    assert ms.xi[0] == pytest.approx(TS * 2e-4, rel=1e-12)
+    assert cv.xi[0] == pytest.approx(TS * (2e-4 - 1e-3), rel=1e-12)
+    # same command from the same state in both modes
+    assert ms.u == cv.u
