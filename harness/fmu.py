@@ -68,7 +68,8 @@ class Fmu:
         self.md = read_model_description(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages = []
-        self._tmp = tempfile.mkdtemp(prefix=f"fmu_{instance_name}_")
+        safe = "".join(ch if ch.isalnum() else "_" for ch in instance_name)
+        self._tmp = tempfile.mkdtemp(prefix=f"fmu_{safe}_")
         self.unzipdir = extract(self.path, self._tmp)
         self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                 modelIdentifier=self.md.coSimulation.modelIdentifier,

@@ -15,10 +15,16 @@
  *     messages always, the rest only when the importer asked for logging.
  *  3. Format strings. pythonfmu passes a message as the printf format; the
  *     shim passes it to the importer as the argument of "%s".
+ *  4. Resource location. pythonfmu decodes only "%20" of the file URI, so a
+ *     folder with any other escaped character is not found and pythonfmu
+ *     dereferences a null class (SIGSEGV); the shim decodes the URI fully.
+ *     A folder whose path contains '%' itself corrupts pythonfmu's heap (it
+ *     ends up in a format string): the shim refuses it with a message.
  *
  * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code fmi2_shim.c -ldl
  */
 #define _GNU_SOURCE
+#include <ctype.h>
 #include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -89,6 +95,7 @@ typedef struct {
     fmi2CallbackFunctions mine;       /* what pythonfmu gets: our logger */
     fmi2Boolean loggingOn;
     fmi2Status worst;                 /* worst status logged during the current call */
+    char *name;                       /* the importer's instance name */
 } Shim;
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
@@ -97,7 +104,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
     Shim *s = (Shim *)env;
     if (status > s->worst) s->worst = status;
     if (s->host.logger && (s->loggingOn || status >= fmi2Warning))
-        s->host.logger(s->host.componentEnvironment, name, status,
+        s->host.logger(s->host.componentEnvironment, s->name ? s->name : name, status,
                        category ? category : "logAll", "%s", message ? message : "");
 }
 
@@ -109,6 +116,28 @@ static fmi2Status settle(Shim *s, fmi2Status returned)
     return status;
 }
 
+/* Percent-decode a file URI: pythonfmu decodes only "%20", so a resource
+ * folder with any other escaped character (fmpy's as_uri escapes '%', '#',
+ * non-ASCII bytes...) is not found and pythonfmu dereferences a null class. */
+static char *decode_uri(const char *uri)
+{
+    size_t n = strlen(uri), i, j;
+    char *out = (char *)malloc(n + 1);
+    if (!out) return NULL;
+    for (i = 0, j = 0; i < n; ++i) {
+        unsigned int byte;
+        if (uri[i] == '%' && isxdigit((unsigned char)uri[i + 1]) &&
+            isxdigit((unsigned char)uri[i + 2]) && sscanf(uri + i + 1, "%2x", &byte) == 1) {
+            out[j++] = (char)byte;
+            i += 2;
+        } else {
+            out[j++] = uri[i];
+        }
+    }
+    out[j] = '\0';
+    return out;
+}
+
 #define S(c) ((Shim *)(c))
 #define FORWARD(c, call) do { S(c)->worst = fmi2OK; return settle(S(c), inner.call); } while (0)
 
@@ -118,6 +147,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean loggingOn)
 {
     char why[4600];
+    char *resources;
     Shim *s;
 
     if (!functions || !functions->logger) return NULL;
@@ -133,9 +163,20 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->mine.logger = shim_logger;
     s->mine.componentEnvironment = s;
     s->loggingOn = loggingOn;
-    s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
-                                 &s->mine, visible, fmi2True);
+    s->name = strdup(instanceName ? instanceName : "");
+    resources = decode_uri(fmuResourceLocation ? fmuResourceLocation : "");
+    if (s->name && resources && strchr(resources, '%')) {
+        functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
+                          "logStatusError", "%s: resource folder %s contains a '%%', which "
+                          "pythonfmu cannot handle: extract the FMU to another folder",
+                          instanceName, resources);
+    } else if (s->name && resources) {
+        s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, resources,
+                                     &s->mine, visible, fmi2True);
+    }
+    free(resources);
     if (!s->c) {
+        free(s->name);
         free(s);
         return NULL;
     }
@@ -146,6 +187,7 @@ void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
     inner.fmi2FreeInstance(S(c)->c);
+    free(S(c)->name);
     free(c);
 }
 
