@@ -260,3 +260,28 @@ def test_cli_failure_is_one_line_and_nonzero(tmp_path):
     assert proc.returncode == 1
     assert proc.stderr.strip().count("\n") == 0
     assert proc.stderr.startswith("harness: ") and "build_fmu.py" in proc.stderr
+
+
+EXIT_CLEANLY = textwrap.dedent("""
+    import sys
+    from harness.fmu import Fmu
+    for name in ("MultiscaleController", "MaglevPlant"):
+        for i in range(2):
+            f = Fmu(f"{sys.argv[1]}/{name}.fmu", f"{name}{i}")
+            f.initialize(0.0)
+            f.do_step(0.0, 2e-4)
+            f.close()
+    print("done")
+""")
+
+
+def test_process_exits_cleanly_after_using_the_fmus(fmu_dir, tmp_path):
+    """pythonfmu's library double-frees at exit unless the shim resets it first.
+
+    The corruption struck about one exit in three before the fix, so five
+    clean exits in a row are a regression check, not a proof.
+    """
+    for _ in range(5):
+        proc = subprocess.run([sys.executable, "-c", EXIT_CLEANLY, str(fmu_dir)], cwd=tmp_path,
+                              capture_output=True, text=True)
+        assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stderr[-500:]

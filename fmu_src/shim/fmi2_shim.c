@@ -20,12 +20,21 @@
  *     dereferences a null class (SIGSEGV); the shim decodes the URI fully.
  *     A folder whose path contains '%' itself corrupts pythonfmu's heap (it
  *     ends up in a format string): the shim refuses it with a message.
+ *  5. Exit. At process exit pythonfmu's library destructor resets a static
+ *     shared_ptr that the C++ runtime has already destroyed (a double free,
+ *     seen as "corrupted double-linked list" in about one run of three; dlclose
+ *     does not help, the C++ library cannot be unloaded). Resetting it early is
+ *     safe: the shim calls pythonfmu's finalizePythonInterpreter when its last
+ *     instance is freed in a Python process (where that only ends a thread
+ *     that has nothing to do), and from an atexit handler, which runs before
+ *     the C++ static destructors, in any process.
  *
  * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code fmi2_shim.c -ldl
  */
 #define _GNU_SOURCE
 #include <ctype.h>
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -55,7 +64,26 @@ static struct {
     FMI2_INNER_FUNCTIONS(X)
 #undef X
     void *handle;
+    void (*finalize)(void);           /* pythonfmu's finalizePythonInterpreter */
+    int python_host;                  /* Python was running when it was loaded */
+    int live;                         /* instances alive */
 } inner;
+
+static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static void finalize_inner(void)
+{
+    if (inner.handle && inner.finalize) inner.finalize();
+}
+
+/* Drop one instance's hold on the inner library; reset its state after the last. */
+static void release_inner(void)
+{
+    pthread_mutex_lock(&inner_lock);
+    if (inner.live > 0) inner.live--;
+    if (inner.live == 0 && inner.python_host) finalize_inner();
+    pthread_mutex_unlock(&inner_lock);
+}
 
 /* Load the library beside this one; on failure write the reason to `why`. */
 static int load_inner(char *why, size_t len)
@@ -84,6 +112,12 @@ static int load_inner(char *why, size_t len)
                        dlclose(inner.handle); inner.handle = NULL; return 0; }
     FMI2_INNER_FUNCTIONS(X)
 #undef X
+    inner.finalize = (void (*)(void))dlsym(inner.handle, "finalizePythonInterpreter");
+    {
+        int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+        inner.python_host = is_initialized && is_initialized();
+    }
+    atexit(finalize_inner);           /* runs before the C++ destructors registered earlier */
     return 1;
 }
 
@@ -151,13 +185,20 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Shim *s;
 
     if (!functions || !functions->logger) return NULL;
+    pthread_mutex_lock(&inner_lock);
     if (!load_inner(why, sizeof why)) {
+        pthread_mutex_unlock(&inner_lock);
         functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
                           "logStatusFatal", "%s", why);
         return NULL;
     }
+    inner.live++;                     /* keeps the library while instantiating */
+    pthread_mutex_unlock(&inner_lock);
     s = (Shim *)calloc(1, sizeof *s);
-    if (!s) return NULL;
+    if (!s) {
+        release_inner();
+        return NULL;
+    }
     s->host = *functions;
     s->mine = *functions;
     s->mine.logger = shim_logger;
@@ -178,6 +219,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!s->c) {
         free(s->name);
         free(s);
+        release_inner();
         return NULL;
     }
     return s;
@@ -189,6 +231,7 @@ void fmi2FreeInstance(fmi2Component c)
     inner.fmi2FreeInstance(S(c)->c);
     free(S(c)->name);
     free(c);
+    release_inner();
 }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
