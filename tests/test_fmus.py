@@ -1,6 +1,9 @@
 """The built FMUs through fmpy: validation, the closed loop against the oracle, errors."""
 
 import json
+import os
+import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -264,24 +267,28 @@ def test_cli_failure_is_one_line_and_nonzero(tmp_path):
 
 EXIT_CLEANLY = textwrap.dedent("""
     import sys
-    from harness.fmu import Fmu
-    for name in ("MultiscaleController", "MaglevPlant"):
-        for i in range(2):
-            f = Fmu(f"{sys.argv[1]}/{name}.fmu", f"{name}{i}")
-            f.initialize(0.0)
-            f.do_step(0.0, 2e-4)
-            f.close()
-    print("done")
+    from fmpy import simulate_fmu
+    res = simulate_fmu(sys.argv[1], stop_time=0.01, step_size=2e-4, output_interval=2e-4,
+                       start_values={"u": 1.0})
+    print(len(res))
 """)
 
 
-def test_process_exits_cleanly_after_using_the_fmus(fmu_dir, tmp_path):
-    """pythonfmu's library double-frees at exit unless the shim resets it first.
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_no_memory_error_in_the_fmu_binaries_up_to_process_exit(fmu_dir, tmp_path):
+    """pythonfmu's library double-frees at process exit unless the shim resets it first.
 
-    The corruption struck about one exit in three before the fix, so five
-    clean exits in a row are a regression check, not a proof.
+    The corruption shows only for some heap layouts (an abort "corrupted
+    double-linked list" in about one build of three under pytest), so the
+    check is memcheck's: no error whose stack passes through the FMU binaries.
     """
-    for _ in range(5):
-        proc = subprocess.run([sys.executable, "-c", EXIT_CLEANLY, str(fmu_dir)], cwd=tmp_path,
-                              capture_output=True, text=True)
-        assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stderr[-500:]
+    log = tmp_path / "memcheck.txt"
+    proc = subprocess.run(["valgrind", "--error-limit=no", f"--log-file={log}", sys.executable,
+                           "-I", "-c", EXIT_CLEANLY, str(fmu_dir / "MaglevPlant.fmu")],
+                          cwd=tmp_path, env=dict(os.environ, PYTHONMALLOC="malloc"),
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and proc.stdout.strip() == "51", proc.stderr[-300:]
+    blocks = re.split(r"\n==\d+== \n", log.read_text())
+    ours = [b for b in blocks if re.search(r"== (Invalid|Mismatched|Conditional)", b)
+            and re.search(r"pythonfmu-export|MaglevPlant\.so", b)]
+    assert not ours, ours[0]
