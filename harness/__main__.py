@@ -3,7 +3,8 @@
     python -m harness demo [--out DIR]          the README's default scenario
     python -m harness step --mode {multiscale,conventional} [--q-int Q]
         --amplitude A --duration T [--order {gauss-seidel,jacobi}]
-        [--noise-pos SIGMA] [--noise-vel SIGMA] [--load N@T] --out DIR
+        [--noise-pos SIGMA] [--noise-vel SIGMA] [--load N@T] [--setpoint X@T]
+        [--random-load SIGMA@HZ] [--seed S] --out DIR
     python -m harness bench                     per-step cost and real-time factor
 
 A failure prints one line, ``harness: <reason>``, exits with status 1 and
@@ -31,12 +32,25 @@ DEMO_LOAD = (0.15, 0.2)
 METRIC_KEYS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_m", "u_peak")
 
 
+def _json_safe(value):
+    """NaN and infinities are not JSON: they become null (for example 'never settled')."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path, data):
+    Path(path).write_text(json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")
+
+
 def _write(out, result, sc, title):
     """result.csv, metrics.json and response.png for one run; returns the metrics."""
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "result.csv", result)
     metrics = window_metrics(sc, result) if len(result.table) > 1 else {}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    write_json(out / "metrics.json", metrics)
     if len(result.table) > 1:
         plot_responses(out / "response.png", [(sc.label(), result)], sc.amplitude, title, sc.loads)
     return metrics
@@ -61,9 +75,14 @@ def _table(rows):
 
 
 def cmd_step(args):
+    band = None
+    if args.random_load:
+        sigma, cutoff = parse_at(args.random_load)[::-1]
+        band = (sigma, cutoff)
     sc = Scenario(mode=args.mode, amplitude=args.amplitude, duration=args.duration,
                   q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
                   noise_vel=args.noise_vel, loads=[parse_at(s) for s in args.load],
+                  setpoints=[parse_at(s) for s in args.setpoint], band_load=band,
                   seed=args.seed)
     _, metrics = _run(sc, args.fmus, Path(args.out), f"{args.amplitude:g} m step, {sc.label()}, {sc.order}")
     print(_table([(sc.label(), metrics)]))
@@ -85,7 +104,7 @@ def cmd_demo(args):
                    f"noise {np.ptp(noise) * 1e9:.0f} nm p-p, load step {DEMO_LOAD[1]:g} N",
                    [DEMO_LOAD])
     summary = {label.split(" ")[0]: m for label, m in rows}
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "metrics.json", summary)
     print(f"position noise: sigma {DEMO_NOISE_POS * 1e9:g} nm, {np.ptp(noise) * 1e9:.1f} nm "
           f"peak-to-peak; load step {DEMO_LOAD[1]:g} N at {DEMO_LOAD[0]:g} s")
     print(_table(rows))
@@ -116,6 +135,10 @@ def parser():
     s.add_argument("--noise-vel", type=float, default=0.0, help="velocity noise sigma in m/s")
     s.add_argument("--load", action="append", default=[], metavar="N@T",
                    help="load step of N newtons at T seconds (repeatable)")
+    s.add_argument("--setpoint", action="append", default=[], metavar="X@T",
+                   help="further setpoint change to X metres at T seconds (repeatable: a step sequence)")
+    s.add_argument("--random-load", metavar="SIGMA@HZ",
+                   help="seeded band-limited random load: std SIGMA newtons, Butterworth cutoff HZ")
     s.add_argument("--seed", type=int, default=0, help="noise seed")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_step)

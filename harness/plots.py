@@ -31,7 +31,13 @@ def plot_responses(path, runs, amplitude, title, loads=()):
     axes[0].plot(first["time"] * 1e3, first["controller.r"] * f_big, color="0.6", lw=1,
                  label="setpoint r")
     dev = [np.abs(res["plant.x_pos"] - res["controller.r"]) for _, res in runs]
-    tail = max(float(np.max(d[len(d) // 2:])) for d in dev) or abs(amplitude) * 1e-3
+    # zoom on the holds: |x - r| over the second half of each setpoint segment
+    r = first["controller.r"]
+    edges = np.r_[0, np.flatnonzero(np.diff(r)) + 1, len(r)]
+    hold = np.zeros(len(r), dtype=bool)
+    for a, b in zip(edges[:-1], edges[1:]):
+        hold[(a + b) // 2:b] = True
+    tail = max(float(np.max(d[hold])) for d in dev) or abs(amplitude) * 1e-3
     f_dev, u_dev = length_scale(tail)
     for i, (label, res) in enumerate(runs):
         t_ms = res["time"] * 1e3

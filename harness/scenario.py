@@ -33,9 +33,11 @@ MODES = {"conventional": 0, "multiscale": 1}
 class Scenario:
     """A setpoint step with optional load steps and measurement noise.
 
-    ``loads`` are ``(time, newtons)`` pairs; noise is white Gaussian with the
-    given standard deviations, seeded; ``band_load`` adds seeded
-    band-limited random load ``(sigma_N, cutoff_hz)``.
+    The setpoint steps from 0 to ``amplitude`` at ``step_time``; ``setpoints``
+    are further ``(time, metres)`` changes (a step sequence). ``loads`` are
+    ``(time, newtons)`` steps; noise is white Gaussian with the given standard
+    deviations, seeded; ``band_load`` adds seeded band-limited random load
+    ``(sigma_N, cutoff_hz)``.
     """
 
     mode: str = "multiscale"
@@ -47,6 +49,7 @@ class Scenario:
     noise_pos: float = 0.0
     noise_vel: float = 0.0
     loads: list = field(default_factory=list)
+    setpoints: list = field(default_factory=list)
     band_load: tuple = None
     seed: int = 0
     h: float = H
@@ -89,7 +92,8 @@ def simulate(sc, fmu_dir, progress=False):
         d = d + sig.band_limited_noise(n, sc.h, sigma, cutoff, sc.seed, channel=2)
     n_pos = sig.white_noise(n + 1, sc.noise_pos, sc.seed, channel=0)
     n_vel = sig.white_noise(n + 1, sc.noise_vel, sc.seed, channel=1)
-    signals = {("controller", "r"): sig.steps(n, sc.h, [(sc.step_time, sc.amplitude)]),
+    setpoint = sig.steps(n, sc.h, [(sc.step_time, sc.amplitude)] + list(sc.setpoints))
+    signals = {("controller", "r"): setpoint,
                ("plant", "d"): d,
                ("plant", "n_pos"): n_pos[1:],
                ("plant", "n_vel"): n_vel[1:]}
@@ -105,13 +109,15 @@ def window_metrics(sc, result):
     t = result["time"]
     x = result["plant.x_pos"]
     u = result["plant.u"]
-    end = min([at for at, _ in sc.loads] + [t[-1] + sc.h])
+    end = min([at for at, _ in sc.loads + sc.setpoints] + [t[-1] + sc.h])
     win = t < end - 1e-12
     out = step_metrics(t[win], x[win], u[win], y0=x[0], target=sc.amplitude, t_step=sc.step_time)
+    events = sorted(at for at, _ in sc.loads + sc.setpoints)
+    r = result["controller.r"]
     for i, (at, _) in enumerate(sorted(sc.loads)):
-        nxt = sorted(sc.loads)[i + 1][0] if i + 1 < len(sc.loads) else t[-1] + sc.h
+        nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
         w = (t >= at - 1e-12) & (t < nxt - 1e-12)
-        lm = load_metrics(t[w], x[w], sc.amplitude, at)
+        lm = load_metrics(t[w], x[w], r[w][0], at)
         out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
     return out
 

@@ -245,6 +245,7 @@ def test_cli_step_writes_results_and_metrics(fmu_dir, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), "step",
                            "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "0.1",
                            "--order", "jacobi", "--noise-pos", "3e-9", "--load", "0.2@0.06",
+                           "--setpoint", "2e-3@0.08", "--random-load", "0.01@50",
                            "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
@@ -254,6 +255,11 @@ def test_cli_step_writes_results_and_metrics(fmu_dir, tmp_path):
     assert (out / "response.png").stat().st_size > 10000
     header = (out / "result.csv").read_text().splitlines()[0].split(",")
     assert header[0] == "time" and "plant.n_pos" in header and "controller.u" in header
+    data = np.loadtxt(out / "result.csv", delimiter=",", skiprows=1)
+    r = data[:, header.index("controller.r")]
+    t = data[:, 0]
+    assert np.all(r[t >= 0.08 - 1e-12] == 2e-3) and np.all(r[t < 0.08 - 1e-12] == 1e-3)
+    assert len(t) == 501 and t[-1] == pytest.approx(0.1, abs=1e-12)
 
 
 def test_cli_failure_is_one_line_and_nonzero(tmp_path):
