@@ -2,7 +2,8 @@
 
 ``python -m harness bench`` runs the default closed loop (1-mm step,
 multiscale, Gauss-Seidel, h = 200 us) for 1 s of simulated time, several
-times, and prints the best wall time, microseconds per communication step,
+times, and prints the first (cold) and the best wall time of a whole run
+(the harness extracts an FMU once per process, as importers do), microseconds per communication step,
 the real-time factor (simulated time / wall time), the peak of Python
 allocations during the run (tracemalloc) and the process's peak resident
 memory, each next to a baseline: a plain-float Python loop of the same
@@ -89,6 +90,7 @@ def bench(fmu_dir, duration=1.0, repeat=3):
 
     fmu_runs = [_timed(cosim) for _ in range(repeat)]
     base_runs = [_timed(baseline) for _ in range(repeat)]
+    cold_wall = fmu_runs[0][1]
     fmu_wall = min(w for _, w in fmu_runs)
     step_wall = min(r.step_wall_s for r, _ in fmu_runs)
     base_wall = min(w for _, w in base_runs)
@@ -100,6 +102,7 @@ def bench(fmu_dir, duration=1.0, repeat=3):
 
     f = {
         "steps": n,
+        "fmu_cold_wall_s": cold_wall,
         "fmu_wall_s": fmu_wall,
         "fmu_realtime_factor": duration / fmu_wall,
         "fmu_step_us": step_wall / n * 1e6,
@@ -116,7 +119,9 @@ def bench(fmu_dir, duration=1.0, repeat=3):
     }
     print(f"benchmark: {duration:g} s of closed loop at {1 / H:g} Hz = {n} communication "
           f"steps, best of {repeat}, one core")
-    print(f"  FMUs, whole run (extract, instantiate, design, step, free)"
+    print(f"  FMUs, first run (extract, import, instantiate, design, step, free)"
+          f"  {cold_wall * 1e3:8.1f} ms   real-time factor {duration / cold_wall:6.1f}")
+    print(f"  FMUs, whole run (instantiate, design, step, free; extracted once)"
           f"  {fmu_wall * 1e3:8.1f} ms   real-time factor {f['fmu_realtime_factor']:6.1f}")
     print(f"  FMUs, stepping loop only   {f['fmu_step_us']:7.2f} us/step"
           f"   {step_wall * 1e3:8.1f} ms   real-time factor {f['fmu_step_realtime_factor']:6.1f}")

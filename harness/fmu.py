@@ -7,6 +7,7 @@ once to plain ctypes prototypes that take raw addresses, so the master can
 read and write its record arrays in place.
 """
 
+import atexit
 import ctypes
 import os
 import shutil
@@ -29,6 +30,31 @@ _SET = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.
                          ctypes.c_void_p)
 _STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                           ctypes.c_int)
+
+
+_EXTRACTED = {}
+
+
+def _extracted(path):
+    """``(folder, model description)`` of the FMU at ``path``, once per process and file version.
+
+    Instances of one FMU share the folder and so its loaded binary, as in any
+    importer that instantiates an FMU several times; the folders are removed
+    when the process exits.
+    """
+    st = os.stat(path)
+    key = (os.path.realpath(path), st.st_mtime_ns, st.st_size)
+    entry = _EXTRACTED.get(key)
+    if entry is None:
+        entry = (extract(path, tempfile.mkdtemp(prefix="fmu_")), read_model_description(path))
+        _EXTRACTED[key] = entry
+    return entry
+
+
+@atexit.register
+def _remove_extracted():
+    for folder, _ in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class FmuError(RuntimeError):
@@ -65,12 +91,9 @@ class Fmu:
     def __init__(self, path, instance_name, parameters=None, logging=False):
         self.path = str(path)
         self.name = instance_name
-        self.md = read_model_description(self.path)
+        self.unzipdir, self.md = _extracted(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages = []
-        safe = "".join(ch if ch.isalnum() else "_" for ch in instance_name)
-        self._tmp = tempfile.mkdtemp(prefix=f"fmu_{safe}_")
-        self.unzipdir = extract(self.path, self._tmp)
         self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
                                 instanceName=instance_name)
@@ -165,7 +188,7 @@ class Fmu:
         return out
 
     def close(self):
-        """Terminate (if initialized), free the instance and delete the extracted files.
+        """Terminate (if initialized) and free the instance.
 
         Never raises: teardown after a failure must not hide the failure.
         """
@@ -179,7 +202,6 @@ class Fmu:
                 self._slave.freeInstance()
         finally:
             self._instantiated = self._initialized = False
-            shutil.rmtree(self._tmp, ignore_errors=True)
 
     # -- per-step calls on raw addresses ----------------------------------------
 

@@ -82,7 +82,7 @@ def _check_weights(Q, R, nq, r):
     if R.shape != (r, r):
         raise DimensionError(f"R: expected shape ({r}, {r}), got {R.shape}")
     for name, M in (("Q", Q), ("R", R)):
-        if not np.allclose(M, M.T, rtol=RTOL, atol=0.0):
+        if np.max(np.abs(M - M.T)) > RTOL * np.max(np.abs(M)):
             raise DesignError(f"{name}: must be symmetric")
     eig_q = np.linalg.eigvalsh(Q)
     if eig_q.min() < -RTOL * max(1.0, np.abs(eig_q).max()):
