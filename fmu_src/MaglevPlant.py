@@ -7,7 +7,7 @@ step size gives the exact sampled trajectory; no ODE solver is involved.
 
 from maglev_core import PLANT_DEFAULTS, build_plant
 
-from slave_base import TableSlave, Var
+from slave_base import TableSlave, Var, model_parameters
 
 INF = float("inf")
 
@@ -27,12 +27,7 @@ class MaglevPlant(TableSlave):
         Var("y_vel", "Real", "output", "continuous", "m/s", "Measured second state x_vel + n_vel"),
         Var("x_pos", "Real", "output", "continuous", "m", "True position"),
         Var("x_vel", "Real", "output", "continuous", "m/s", "True second state (5.69 x_pos at rest)"),
-        Var("a11", "Real", "parameter", "fixed", "1/s", "Plant matrix A[1,1]"),
-        Var("a12", "Real", "parameter", "fixed", None, "Plant matrix A[1,2] (m/s per m/s)"),
-        Var("a21", "Real", "parameter", "fixed", "1/s2", "Plant matrix A[2,1]"),
-        Var("a22", "Real", "parameter", "fixed", "1/s", "Plant matrix A[2,2]"),
-        Var("b1", "Real", "parameter", "fixed", "m/(N.s)", "Input matrix B[1]"),
-        Var("b2", "Real", "parameter", "fixed", "m/(N.s2)", "Input matrix B[2]"),
+    ) + model_parameters("Plant matrix") + (
         Var("x0_pos", "Real", "parameter", "fixed", "m", "Initial position"),
         Var("x0_vel", "Real", "parameter", "fixed", "m/s", "Initial second state"),
     )
@@ -57,14 +52,6 @@ class MaglevPlant(TableSlave):
         self.x_pos, self.x_vel = x
         self.y_pos = self.x_pos + self.n_pos
         self.y_vel = self.x_vel + self.n_vel
-
-    def do_step(self, current_time, step_size):
-        try:
-            self._step(current_time, step_size)
-            return True
-        except Exception as exc:  # an escaping exception would be fmi2Fatal
-            self.fail(f"fmi2DoStep: {exc}")
-            return False
 
     def _step(self, t, h):
         self.check_step(t, h)

@@ -7,7 +7,7 @@ its own sample instants ``t0 + j Ts`` inside ``do_step``.
 
 from maglev_core import CONTROLLER_DEFAULTS, SampleClock, build_controller
 
-from slave_base import TableSlave, Var
+from slave_base import TableSlave, Var, model_parameters
 
 D = CONTROLLER_DEFAULTS
 NAN = float("nan")
@@ -33,12 +33,7 @@ class MultiscaleController(TableSlave):
         Var("q_vel", "Real", "parameter", "fixed", "s2/m2", "LQ weight on the second-state error"),
         Var("q_int", "Real", "parameter", "fixed", "1/(m2.s2)", "LQ weight on the position integral"),
         Var("r_u", "Real", "parameter", "fixed", "1/N2", "LQ weight on the force, > 0"),
-        Var("a11", "Real", "parameter", "fixed", "1/s", "Controller's plant model A[1,1]"),
-        Var("a12", "Real", "parameter", "fixed", None, "Controller's plant model A[1,2] (m/s per m/s)"),
-        Var("a21", "Real", "parameter", "fixed", "1/s2", "Controller's plant model A[2,1]"),
-        Var("a22", "Real", "parameter", "fixed", "1/s", "Controller's plant model A[2,2]"),
-        Var("b1", "Real", "parameter", "fixed", "m/(N.s)", "Controller's plant model B[1]"),
-        Var("b2", "Real", "parameter", "fixed", "m/(N.s2)", "Controller's plant model B[2]"),
+    ) + model_parameters("Controller's plant model") + (
         Var("Ts", "Real", "parameter", "fixed", "s", "Sample period of the control law, > 0"),
         Var("xm0_pos", "Real", "parameter", "fixed", "m", "Initial reference-model position"),
         Var("xm0_vel", "Real", "parameter", "fixed", "m/s", "Initial reference-model second state"),
@@ -71,14 +66,6 @@ class MultiscaleController(TableSlave):
     def _outputs(self):
         self.u = self.law.u[0]
         self.xm_pos, self.xm_vel, self.xi = self.law.s
-
-    def do_step(self, current_time, step_size):
-        try:
-            self._step(current_time, step_size)
-            return True
-        except Exception as exc:  # an escaping exception would be fmi2Fatal
-            self.fail(f"fmi2DoStep: {exc}")
-            return False
 
     def _step(self, t, h):
         self.check_step(t, h)

@@ -49,6 +49,15 @@ _VARIABILITY = {v.name: v for v in Fmi2Variability}
 DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=2e-4)
 
 
+def model_parameters(whose):
+    """The six Var rows of the 2x2 model (eq. 22), ``whose`` names the model in the text."""
+    rows = (("a11", "1/s", "A[1,1]"), ("a12", None, "A[1,2] (m/s per m/s)"),
+            ("a21", "1/s2", "A[2,1]"), ("a22", "1/s", "A[2,2]"),
+            ("b1", "m/(N.s)", "B[1]"), ("b2", "m/(N.s2)", "B[2]"))
+    return tuple(Var(name, "Real", "parameter", "fixed", unit, f"{whose} {entry}")
+                 for name, unit, entry in rows)
+
+
 def _initial(var):
     if var.causality == "parameter":
         return Fmi2Initial.exact
@@ -114,6 +123,17 @@ class TableSlave(Fmi2Slave):
         elif abs(t - self.t_next) > 1e-9 * (h + abs(t)):
             raise ValueError(f"expected currentCommunicationPoint = {self.t_next!r}, "
                              f"got {t!r}")
+
+    def do_step(self, current_time, step_size):
+        try:
+            self._step(current_time, step_size)
+            return True
+        except Exception as exc:  # an escaping exception would be fmi2Fatal
+            self.fail(f"fmi2DoStep: {exc}")
+            return False
+
+    def _step(self, t, h):
+        raise NotImplementedError
 
     def guarded(self, what, action):
         """Run ``action()``; on any exception log '<what>: <reason>' as an error."""
