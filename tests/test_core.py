@@ -172,3 +172,60 @@ def test_laws_have_the_documented_matrices():
     assert cv.xi[0] == pytest.approx(TS * (2e-4 - 1e-3), rel=1e-12)
     # same command from the same state in both modes
     assert ms.u == cv.u
+
+
+def _run_mode(mode, n=1500, load_at=None, **params):
+    law, design = build_controller(dict(mode=mode, **params))
+    plant = build_plant({})
+    xs, us, xis = [], [], []
+    for k in range(n):
+        xs.append(plant.x[0])
+        law.sample([1e-3] + list(plant.x))
+        us.append(law.u[0])
+        xis.append(law.xi[0])
+        plant.step([law.u[0] + (0.2 if load_at is not None and k >= load_at else 0.0)], TS)
+    return np.array(xs), np.array(us), np.array(xis), law, design
+
+
+def test_integral_reset_holds_the_integral_until_the_setpoint_is_reached():
+    xs, _, xis, law, _ = _run_mode(3)
+    reached = np.flatnonzero(np.abs(xs - 1e-3) <= 0.02 * 1e-3)[0]
+    assert reached > 10
+    assert np.all(xis[:reached] == 0.0)
+    # released at the sample that sees the band: forward Euler from zero
+    assert xis[reached] == pytest.approx(TS * (xs[reached] - 1e-3), rel=1e-12)
+
+
+def test_gain_switching_schedule_and_bumpless_transfer():
+    xs, us, xis, law, design = _run_mode(2, switch_time=0.03, ramp_time=0.02)
+    assert (law.k_switch, law.k_ramp) == (150, 100)
+    law.since = 0
+    assert law.blend() == 0.0
+    law.since = 149
+    assert law.blend() == 0.0
+    law.since = 150
+    assert law.blend() == pytest.approx(0.01)
+    law.since = 249
+    assert law.blend() == 1.0
+    # the integral force K_I(lam) xi is continuous through the ramp: no jump in u
+    assert np.max(np.abs(np.diff(us[100:400]))) < 0.05 * np.max(np.abs(us))
+    assert xs[-1] == pytest.approx(1e-3, rel=1e-4)
+
+
+@pytest.mark.parametrize("mode", [0, 1, 2, 3])
+def test_every_mode_rejects_a_load_with_the_main_gains(mode):
+    """After the transients all modes are the same loop: the same load response."""
+    x_ref = _run_mode(0, n=2500, load_at=1250)[0]
+    x = _run_mode(mode, n=2500, load_at=1250)[0]
+    dev, dev_ref = x[1250:] - x[1249], x_ref[1250:] - x_ref[1249]
+    assert np.max(np.abs(dev - dev_ref)) < 1e-3 * np.max(np.abs(dev_ref))
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"mode": 2, "switch_time": -1.0}, "switch_time: must be >= 0"),
+    ({"mode": 3, "reset_band": 1.5}, "reset_band: must lie in"),
+    ({"mode": 2, "q_int_track": -1.0}, "q_int_track: an LQ state weight"),
+])
+def test_switching_parameters_are_checked(params, match):
+    with pytest.raises(DesignError, match=match):
+        build_controller(params)

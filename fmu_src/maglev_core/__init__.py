@@ -7,7 +7,8 @@ scalars), :mod:`errors`.
 
 from .design import PIDesign, augment, feedforward, lqr_pi
 from .errors import DesignError, DimensionError
-from .law import CONVENTIONAL, MODES, MULTISCALE, SampleClock, SampledLaw, law_matrices
+from .law import (CONVENTIONAL, GAIN_SWITCHING, INTEGRAL_RESET, MODES, MULTISCALE,
+                  GainSwitchingLaw, IntegralResetLaw, SampleClock, SampledLaw, law_matrices)
 from .parameters import (CONTROLLER_DEFAULTS, MAGLEV, PLANT_DEFAULTS, build_controller,
                          build_plant)
 from .plant import PlantStepper, zoh

@@ -16,8 +16,27 @@ Multiscale reduced-order model following (eq. 7-12), ``mode = 1``::
     u[k]     = u_R + K_C (x_R - y[k]) - K_I xi[k]
     xi[k+1]  = xi[k] + Ts (C' y[k] - C' x_m[k])
 
+The two other remedies of the paper's Sec. III share mode 0's states:
+
+Gain switching, ``mode = 2`` (:class:`GainSwitchingLaw`): after every setpoint
+change the gains are those of an a-priori tracking design ``K_T`` (a lower
+integral weight), then they blend into the load-rejection design ``K``::
+
+    K(lam) = (1 - lam) K_T + lam K
+    lam    = 0 for switch_time after the change, then linear to 1 over ramp_time
+
+and the command is mode 0's with ``K(lam)``. The transfer is bumpless: when
+``K_I(lam)`` changes, ``xi`` is rescaled so that the integral force
+``K_I(lam) xi`` is continuous (without this, the integral gathered at the
+tracking gains is amplified a hundredfold at the switch).
+
+Integral reset, ``mode = 3`` (:class:`IntegralResetLaw`): at every setpoint
+change the integral is reset to zero and held there until the output has
+reached the new setpoint, ``|C' y - r| <= reset_band |r - r_previous|``; then
+it integrates as in mode 0.
+
 The integral is forward Euler, as on the paper's DSP. The reference model is
-propagated in both modes (it is the ``xm`` output); only mode 1 feeds it into
+propagated in every mode (it is the ``xm`` output); only mode 1 feeds it into
 the integral. Each law is a discrete LTI system in the controller state
 ``s = [x_m; xi]`` and the sample ``w = [r; y]``::
 
@@ -36,18 +55,24 @@ from .design import PIDesign
 from .errors import DesignError
 from .plant import as_matrix, check_period, check_plant, zoh
 
-__all__ = ["CONVENTIONAL", "MULTISCALE", "MODES", "law_matrices", "SampledLaw", "SampleClock"]
+__all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES",
+           "law_matrices", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
 
 CONVENTIONAL = 0
 MULTISCALE = 1
+GAIN_SWITCHING = 2
+INTEGRAL_RESET = 3
 MODES = {CONVENTIONAL: "conventional optimal PI (eq. 6)",
-         MULTISCALE: "multiscale model following (eq. 7-12)"}
+         MULTISCALE: "multiscale model following (eq. 7-12)",
+         GAIN_SWITCHING: "gain switching between two designs, ramped (Sec. III)",
+         INTEGRAL_RESET: "integral reset until the new setpoint is reached (Sec. III)"}
 
 
 def law_matrices(A, B, Cp, design: PIDesign, Ts, mode):
     """Matrices ``(As, Bs, Cu, Du)`` of the sampled law in state ``[x_m; xi]``.
 
-    Shapes: As (n+p, n+p), Bs (n+p, p+n), Cu (r, n+p), Du (r, p+n).
+    Shapes: As (n+p, n+p), Bs (n+p, p+n), Cu (r, n+p), Du (r, p+n). Modes 2
+    and 3 have mode 0's matrices; their switching is in their steppers.
     """
     A, B = check_plant(A, B)
     Ts = check_period("Ts", Ts)
@@ -118,6 +143,126 @@ class SampledLaw:
         out = [sum(map(mul, row, z)) for row in self._rows]
         self.u = out[:self.r]
         self.s = out[self.r:]
+        return self.u
+
+
+def _rows(M):
+    return tuple(tuple(row) for row in np.asarray(M).tolist())
+
+
+class _SwitchingLaw(SampledLaw):
+    """Mode 0's states plus what modes 2 and 3 need: C', the previous setpoint, a counter."""
+
+    def __init__(self, A, B, Cp, design, Ts, mode, xm0):
+        self._cp = _rows(as_matrix("C'", Cp))
+        super().__init__(A, B, Cp, design, Ts, mode, xm0)
+
+    def reset(self):
+        super().reset()
+        self.r_prev = [sum(map(mul, row, self.s0[:self.n])) for row in self._cp]
+        self.step_size = 0.0        # max |r - r_prev| of the latest setpoint change
+        self.since = None           # samples since that change (None: no change yet)
+
+    def _track_setpoint(self, w):
+        r = w[:self.p]
+        change = max(abs(a - b) for a, b in zip(r, self.r_prev))
+        self.r_prev = r
+        if change > 0.0:
+            self.step_size, self.since = change, 0
+            return True
+        if self.since is not None:
+            self.since += 1
+        return False
+
+
+class GainSwitchingLaw(_SwitchingLaw):
+    """Mode 2: the tracking design's command after a setpoint change, ramped into the main one.
+
+    Parameters
+    ----------
+    track : PIDesign
+        The a-priori tracking design ``K_T``.
+    switch_time, ramp_time : float
+        Seconds at the tracking gains after a change, then of the linear blend.
+    """
+
+    def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time):
+        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0)
+        if design.K_I.shape != (1, 1):
+            raise DesignError("mode 2: gain switching is implemented for one input and one "
+                              f"integral channel, got K_I of shape {design.K_I.shape}")
+        _, _, Cu, Du = law_matrices(A, B, Cp, track, Ts, CONVENTIONAL)
+        self._track_u = _rows(np.hstack([Cu, Du]))
+        self._ki_track = [float(track.K_I[0, 0])]
+        self._ki_main = [float(design.K_I[0, 0])]
+        self.k_switch = int(round(switch_time / self.Ts))
+        self.k_ramp = max(1, int(round(ramp_time / self.Ts)))
+
+    def blend(self):
+        """Weight ``lam`` of the main design at the current sample (1: main gains only)."""
+        if self.since is None or self.since >= self.k_switch + self.k_ramp:
+            return 1.0
+        if self.since < self.k_switch:
+            return 0.0
+        return (self.since - self.k_switch + 1) / self.k_ramp
+
+    def sample(self, w):
+        self._track_setpoint(w)
+        lam = self.blend()
+        if lam != self.lam:             # bumpless: keep K_I(lam) xi continuous
+            ratio = [(self._ki(self.lam, i) / self._ki(lam, i)) for i in range(self.p)]
+            self.s[self.n:] = [x * q for x, q in zip(self.s[self.n:], ratio)]
+            self.lam = lam
+        z = self.s + w
+        out = [sum(map(mul, row, z)) for row in self._rows]
+        u = out[:self.r]
+        if lam < 1.0:
+            u_t = [sum(map(mul, row, z)) for row in self._track_u]
+            u = [(1.0 - lam) * a + lam * b for a, b in zip(u_t, u)]
+        self.u = u
+        self.s = out[self.r:]
+        return self.u
+
+    def _ki(self, lam, i):
+        """Diagonal entry i of the blended integral gain (scalar-input designs)."""
+        return (1.0 - lam) * self._ki_track[i] + lam * self._ki_main[i]
+
+    def reset(self):
+        super().reset()
+        self.lam = 1.0
+
+
+class IntegralResetLaw(_SwitchingLaw):
+    """Mode 3: integral reset at a setpoint change and held at zero until the setpoint is reached.
+
+    Parameters
+    ----------
+    reset_band : float
+        Fraction of the step: the integral restarts once ``|C' y - r| <= reset_band * |step|``.
+    """
+
+    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band):
+        self.reset_band = float(reset_band)
+        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0)
+
+    def reset(self):
+        super().reset()
+        self.frozen = False
+
+    def sample(self, w):
+        if self._track_setpoint(w):
+            self.s[self.n:] = [0.0] * self.p
+            self.frozen = True
+        if self.frozen:
+            y, r = w[self.p:], w[:self.p]
+            err = max(abs(sum(map(mul, row, y)) - ri) for row, ri in zip(self._cp, r))
+            self.frozen = err > self.reset_band * self.step_size
+        z = self.s + w
+        out = [sum(map(mul, row, z)) for row in self._rows]
+        self.u = out[:self.r]
+        self.s = out[self.r:]
+        if self.frozen:
+            self.s[self.n:] = [0.0] * self.p
         return self.u
 
 
