@@ -5,6 +5,7 @@
         --amplitude A --duration T [--order {gauss-seidel,jacobi}]
         [--noise-pos SIGMA] [--noise-vel SIGMA] [--load N@T] [--setpoint X@T]
         [--random-load SIGMA@HZ] [--seed S] --out DIR
+    python -m harness paper [--out DIR]         the paper's experiments, report.md
     python -m harness bench                     per-step cost and real-time factor
 
 A failure prints one line, ``harness: <reason>``, exits with status 1 and
@@ -114,6 +115,17 @@ def cmd_demo(args):
     print(f"wrote {out}/response.png and {out}/<mode>/result.csv, metrics.json, response.png")
 
 
+def cmd_paper(args):
+    from .paper import run_paper
+    from .report import claims
+
+    print(f"reproducing the paper into {args.out}")
+    summary = run_paper(args.fmus, args.out, only=args.only)
+    for where, claim, paper, ours, verdict in claims(summary):
+        print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
+    print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
+
+
 def cmd_bench(args):
     from .bench import bench
 
@@ -126,7 +138,8 @@ def parser():
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("step", help="one setpoint step of the closed loop")
-    s.add_argument("--mode", choices=("multiscale", "conventional"), required=True)
+    s.add_argument("--mode", choices=("multiscale", "conventional", "switching", "reset"),
+                   required=True, help="controller mode 1, 0, 2 or 3")
     s.add_argument("--q-int", type=float, default=1e12, help="LQ integral weight (default 1e12)")
     s.add_argument("--amplitude", type=float, required=True, help="step size in m")
     s.add_argument("--duration", type=float, required=True, help="simulated time in s")
@@ -147,6 +160,11 @@ def parser():
     d.add_argument("--out", default=str(HERE / "artifacts" / "demo"))
     d.add_argument("--seed", type=int, default=0)
     d.set_defaults(func=cmd_demo)
+
+    pp = sub.add_parser("paper", help="reproduce the paper's Figs. 2-6 and claims")
+    pp.add_argument("--out", default=str(HERE / "artifacts" / "paper"))
+    pp.add_argument("--only", nargs="*", help="run only these experiments (default: all)")
+    pp.set_defaults(func=cmd_paper)
 
     b = sub.add_parser("bench", help="cost per communication step and real-time factor")
     b.add_argument("--duration", type=float, default=1.0)

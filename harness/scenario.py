@@ -26,7 +26,7 @@ LOOP = (Connection("plant", "y_pos", "controller", "y_pos"),
         Connection("plant", "y_vel", "controller", "y_vel"),
         Connection("controller", "u", "plant", "u"))
 
-MODES = {"conventional": 0, "multiscale": 1}
+MODES = {"conventional": 0, "multiscale": 1, "switching": 2, "reset": 3}
 
 
 @dataclass
@@ -62,9 +62,9 @@ class Scenario:
         return int(round(self.duration / self.h)) + 1
 
     def label(self):
-        if self.mode == "multiscale":
-            return f"multiscale (q_int = {self.q_int:g})"
-        return f"conventional optimal PI (q_int = {self.q_int:g})"
+        names = {"multiscale": "multiscale", "conventional": "conventional optimal PI",
+                 "switching": "gain switching", "reset": "integral reset"}
+        return f"{names.get(self.mode, self.mode)} (q_int = {self.q_int:g})"
 
 
 def fmu_paths(fmu_dir):
