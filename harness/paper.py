@@ -374,6 +374,7 @@ def run_paper(fmu_dir, out, only=None, progress=print):
         summary[name] = fn(ctx)
     if "fig5" in summary:
         summary["margins"] = dict(summary["fig5"]["continuous"])
+        summary["margins"]["encirclements"] = summary["margins"]["encirclements_ccw"]
     if "fig6" in summary:
         summary["sensitivity"] = summary["fig6"]
     (ctx["out"] / "summary.json").write_text(json.dumps(_clean(summary), indent=2) + "\n")
