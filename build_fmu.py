@@ -12,7 +12,9 @@ For each slave in ``fmu_src/`` this
 3. completes the modelDescription that pythonfmu leaves incomplete: unit
    definitions and units, Outputs without direct feedthrough, InitialUnknowns;
 4. validates the FMU with ``fmpy.validation.validate_fmu`` and smoke-runs it
-   in a fresh process that cannot import the source tree.
+   in a fresh process that cannot import the source tree;
+5. writes ``MultiscaleLoop.ssp``, an SSP 1.0 archive of the closed loop with
+   the paper's default experiment.
 
 Any problem ends the build with a non-zero exit and one line per problem.
 """
@@ -155,6 +157,79 @@ def smoke_run(fmu, start_values):
         raise BuildError(f"smoke run of {fmu.name} failed: {tail[0]}")
 
 
+SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
+SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
+SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+#: The paper's default experiment: a 1-mm setpoint, multiscale, q_int = 1e12, 0.3 s at 5 kHz.
+SSP_PARAMETERS = {"controller": {"r": ("Real", 1e-3), "mode": ("Integer", 1),
+                                 "q_int": ("Real", 1e12)},
+                  "plant": {}}
+SSP_CONNECTIONS = (("plant", "y_pos", "controller", "y_pos"),
+                   ("plant", "y_vel", "controller", "y_vel"),
+                   ("controller", "u", "plant", "u"))
+
+
+def write_ssp(path, fmus, step_size=2e-4, stop_time=0.3):
+    """Write an SSP 1.0 archive of the closed loop: the FMUs in resources/, one SystemStructure.ssd.
+
+    ``fmus`` maps instance names to .fmu files. The outputs and the connected
+    inputs of each FMU are declared as connectors with their units (the other
+    inputs keep their start values or bound values); parameter values bind the
+    paper's default experiment; the step size is given as an OSP annotation
+    (libcosim) and the stop time as the DefaultExperiment.
+    """
+    for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP)):
+        ET.register_namespace(prefix, uri)
+    q = lambda ns, tag: f"{{{ns}}}{tag}"  # noqa: E731
+    root = ET.Element(q(SSD, "SystemStructureDescription"), version="1.0", name="MultiscaleLoop")
+    system = ET.SubElement(root, q(SSD, "System"), name="MultiscaleLoop")
+    elements = ET.SubElement(system, q(SSD, "Elements"))
+    for inst, fmu in fmus.items():
+        comp = ET.SubElement(elements, q(SSD, "Component"), name=inst,
+                             type="application/x-fmu-sharedlibrary",
+                             source=f"resources/{Path(fmu).name}")
+        conns = ET.SubElement(comp, q(SSD, "Connectors"))
+        with zipfile.ZipFile(fmu) as z:
+            md = ET.fromstring(z.read("modelDescription.xml"))
+        connected = {(b, bv) for _, _, b, bv in SSP_CONNECTIONS}
+        for sv in md.find("ModelVariables"):
+            # outputs, and the inputs that are connected: fmpy.ssp fails on an
+            # unconnected input connector (UnboundLocalError in get_connections)
+            kind = sv.get("causality")
+            if kind == "output" or (kind == "input" and (inst, sv.get("name")) in connected):
+                con = ET.SubElement(conns, q(SSD, "Connector"), name=sv.get("name"),
+                                    kind=sv.get("causality"))
+                unit = sv.find("Real").get("unit")
+                ET.SubElement(con, q(SSC, "Real"), **({"unit": unit} if unit else {}))
+        values = SSP_PARAMETERS.get(inst)
+        if values:
+            binding = ET.SubElement(ET.SubElement(comp, q(SSD, "ParameterBindings")),
+                                    q(SSD, "ParameterBinding"))
+            pset = ET.SubElement(ET.SubElement(binding, q(SSD, "ParameterValues")),
+                                 q(SSV, "ParameterSet"), version="1.0", name="paper")
+            params = ET.SubElement(pset, q(SSV, "Parameters"))
+            for name, (kind, value) in values.items():
+                par = ET.SubElement(params, q(SSV, "Parameter"), name=name)
+                ET.SubElement(par, q(SSV, kind), value=repr(value))
+    connections = ET.SubElement(system, q(SSD, "Connections"))
+    for a, av, b, bv in SSP_CONNECTIONS:
+        ET.SubElement(connections, q(SSD, "Connection"), startElement=a, startConnector=av,
+                      endElement=b, endConnector=bv)
+    ann = ET.SubElement(ET.SubElement(system, q(SSD, "Annotations")), q(SSC, "Annotation"),
+                        type="com.opensimulationplatform")
+    algo = ET.SubElement(ann, q(OSP, "Algorithm"))
+    ET.SubElement(algo, q(OSP, "FixedStepAlgorithm"), baseStepSize=repr(step_size))
+    ET.SubElement(root, q(SSD, "DefaultExperiment"), startTime="0", stopTime=repr(stop_time))
+    ET.indent(root)
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
+        for fmu in fmus.values():
+            z.write(fmu, f"resources/{Path(fmu).name}")
+    return Path(path)
+
+
 def build(out_dir):
     """Build, complete, validate and smoke-run both FMUs into ``out_dir``."""
     from fmpy.validation import validate_fmu
@@ -185,6 +260,9 @@ def build(out_dir):
             built.append(fmu)
     smoke_run(out_dir / "MultiscaleController.fmu", {"r": 1e-3})
     smoke_run(out_dir / "MaglevPlant.fmu", {"u": 1.0})
+    built.append(write_ssp(out_dir / "MultiscaleLoop.ssp",
+                           {"controller": out_dir / "MultiscaleController.fmu",
+                            "plant": out_dir / "MaglevPlant.fmu"}))
     return built
 
 
@@ -195,7 +273,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     try:
         for fmu in build(args.out):
-            print(f"built and validated {fmu}")
+            print(f"built {fmu}")
     except BuildError as exc:
         print(f"build_fmu: {exc}", file=sys.stderr)
         return 1

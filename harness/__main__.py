@@ -6,6 +6,7 @@
         [--noise-pos SIGMA] [--noise-vel SIGMA] [--load N@T] [--setpoint X@T]
         [--random-load SIGMA@HZ] [--seed S] --out DIR
     python -m harness paper [--out DIR]         the paper's experiments, report.md
+    python -m harness ssp FILE [--order O] [--out DIR]   run an SSP archive
     python -m harness bench                     per-step cost and real-time factor
 
 A failure prints one line, ``harness: <reason>``, exits with status 1 and
@@ -126,6 +127,27 @@ def cmd_paper(args):
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
 
 
+def cmd_ssp(args):
+    from .ssp import run_ssp
+
+    try:
+        result = run_ssp(args.file, order=args.order, step_size=args.step, stop_time=args.stop,
+                         progress=sys.stderr.isatty())
+    except RunError as exc:
+        if args.out:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            write_csv(Path(args.out) / "result.csv", exc.partial)
+        raise
+    last = result.table[-1]
+    print(f"{args.file}: {len(result.table)} steps of {result.h:g} s ({result.order})")
+    for name in result.columns[1:]:
+        print(f"  {name:<24} {last[name]: .9g}")
+    if args.out:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        write_csv(Path(args.out) / "result.csv", result)
+        print(f"wrote {args.out}/result.csv")
+
+
 def cmd_bench(args):
     from .bench import bench
 
@@ -165,6 +187,14 @@ def parser():
     pp.add_argument("--out", default=str(HERE / "artifacts" / "paper"))
     pp.add_argument("--only", nargs="*", help="run only these experiments (default: all)")
     pp.set_defaults(func=cmd_paper)
+
+    sp = sub.add_parser("ssp", help="run an SSP 1.0 archive of FMUs with this master")
+    sp.add_argument("file")
+    sp.add_argument("--order", choices=ORDERS, default="jacobi")
+    sp.add_argument("--step", type=float, help="step size in s (default: the archive's)")
+    sp.add_argument("--stop", type=float, help="stop time in s (default: the archive's)")
+    sp.add_argument("--out", help="folder for result.csv")
+    sp.set_defaults(func=cmd_ssp)
 
     b = sub.add_parser("bench", help="cost per communication step and real-time factor")
     b.add_argument("--duration", type=float, default=1.0)

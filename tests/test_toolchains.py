@@ -1,0 +1,87 @@
+"""The FMUs in importers we did not write: libcosim (libcosimpy), SSP archives, fmpy.ssp."""
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+
+from harness.scenario import Scenario, simulate
+from harness.ssp import NS, read_ssp, run_ssp
+
+pytestmark = pytest.mark.fmu
+SIGNALS = ("plant.x_pos", "plant.x_vel", "controller.u", "controller.xi")
+
+
+def rel_err(a, b):
+    return np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(b))
+
+
+@pytest.fixture(scope="module")
+def libcosim_api(fmu_dir):
+    pytest.importorskip("libcosimpy")
+    from harness.cosim import libcosim_loop
+    return libcosim_loop(fmu_dir, n_steps=1500)
+
+
+def test_libcosim_equals_the_harness_in_jacobi_order(fmu_dir, libcosim_api):
+    ours = simulate(Scenario(order="jacobi", duration=0.3), fmu_dir)
+    lc = libcosim_api
+    assert len(lc["time"]) == 1500
+    assert lc["time"][0] == pytest.approx(2e-4, abs=1e-15)          # integer nanoseconds
+    for key in SIGNALS:
+        # libcosim samples after each step: sample i is our row i + 1
+        assert rel_err(lc[key], ours[key][1:1501]) < 1e-9, key
+    assert lc["plant.x_pos"][-1] == pytest.approx(1e-3, rel=1e-6)
+
+
+def test_libcosim_differs_from_gauss_seidel_by_the_sample_of_delay(fmu_dir, libcosim_api):
+    gs = simulate(Scenario(order="gauss-seidel", duration=0.3), fmu_dir)
+    assert rel_err(libcosim_api["plant.x_pos"], gs["plant.x_pos"][1:1501]) > 1e-3
+
+
+def test_ssp_archive_structure(fmu_dir):
+    with zipfile.ZipFile(fmu_dir / "MultiscaleLoop.ssp") as z:
+        names = set(z.namelist())
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    assert {"SystemStructure.ssd", "resources/MultiscaleController.fmu",
+            "resources/MaglevPlant.fmu"} <= names
+    assert root.get("version") == "1.0"
+    comps = root.findall("ssd:System/ssd:Elements/ssd:Component", NS)
+    assert [c.get("name") for c in comps] == ["controller", "plant"]
+    assert len(root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)) == 3
+    exp = root.find("ssd:DefaultExperiment", NS)
+    assert float(exp.get("stopTime")) == pytest.approx(0.3)
+    system = read_ssp(fmu_dir / "MultiscaleLoop.ssp")
+    assert system.parameters["controller"] == {"r": 1e-3, "mode": 1, "q_int": 1e12}
+    assert system.step_size == pytest.approx(2e-4)
+
+
+def test_ssp_runs_the_same_in_libcosim_and_in_the_harness(fmu_dir, libcosim_api):
+    from harness.cosim import libcosim_ssp
+    lc_ssp = libcosim_ssp(fmu_dir / "MultiscaleLoop.ssp", n_steps=1500)
+    ours = run_ssp(fmu_dir / "MultiscaleLoop.ssp", order="jacobi")
+    assert len(ours.table) == 1501
+    for key in SIGNALS:
+        assert rel_err(lc_ssp[key], libcosim_api[key]) < 1e-12, key
+        assert rel_err(lc_ssp[key], ours[key][1:1501]) < 1e-9, key
+
+
+def test_fmpy_ssp_loads_our_archive(fmu_dir):
+    """fmpy.ssp runs the archive (it does not apply parameter bindings: see the README)."""
+    from fmpy.ssp.simulation import simulate_ssp
+    res = simulate_ssp(str(fmu_dir / "MultiscaleLoop.ssp"), stop_time=0.01, step_size=2e-4)
+    assert "plant.x_pos" in res.dtype.names and "controller.u" in res.dtype.names
+    assert np.all(np.isfinite(res["plant.x_pos"]))
+
+
+def test_cli_runs_an_ssp(fmu_dir, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "harness", "ssp", str(fmu_dir / "MultiscaleLoop.ssp"),
+                           "--out", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    data = np.loadtxt(tmp_path / "result.csv", delimiter=",", skiprows=1)
+    assert data.shape[0] == 1501
+    header = (tmp_path / "result.csv").read_text().splitlines()[0].split(",")
+    assert data[-1, header.index("plant.x_pos")] == pytest.approx(1e-3, rel=1e-6)
