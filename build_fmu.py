@@ -246,7 +246,8 @@ def build(out_dir):
         for name in SLAVES:
             raw = FmuBuilder.build_FMU(SRC / f"{name}.py", dest=Path(tmp) / "raw",
                                        project_files=PROJECT_FILES,
-                                       canHandleVariableCommunicationStepSize=True)
+                                       canHandleVariableCommunicationStepSize=True,
+                                       canGetAndSetFMUstate=True, canSerializeFMUstate=True)
             module = __import__(name)
             table = {v.name: v for v in getattr(module, name).VARIABLES}
             with zipfile.ZipFile(raw) as z:

@@ -48,6 +48,16 @@ class MaglevPlant(TableSlave):
         self.plant = build_plant(self.parameters())
         self._outputs(self.plant.x)
 
+    def internal_state(self):
+        return None if self.plant is None else {"x": list(self.plant.x)}
+
+    def restore_internal(self, state):
+        if state is None:
+            self.plant = None
+            return
+        self.plant = build_plant(self.parameters())
+        self.plant.x = [float(v) for v in state["x"]]
+
     def _outputs(self, x):
         self.x_pos, self.x_vel = x
         self.y_pos = self.x_pos + self.n_pos

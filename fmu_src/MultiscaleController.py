@@ -67,6 +67,21 @@ class MultiscaleController(TableSlave):
         self.clock = SampleClock(self.t_next or 0.0, self.Ts)
         self._outputs()
 
+    def internal_state(self):
+        if self.law is None:
+            return None
+        return {"law": self.law.get_state(), "clock": [self.clock.t0, self.clock.j]}
+
+    def restore_internal(self, state):
+        if state is None:
+            self.law = self.clock = None
+            return
+        self.law, _ = build_controller(self.parameters())     # same parameters, same design
+        self.law.set_state(state["law"])
+        t0, j = state["clock"]
+        self.clock = SampleClock(t0, self.Ts)
+        self.clock.j, self.clock.t_next = j, t0 + j * self.Ts
+
     def _outputs(self):
         self.u = self.law.u[0]
         self.xm_pos, self.xm_vel, self.xi = self.law.s

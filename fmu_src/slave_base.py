@@ -100,6 +100,29 @@ class TableSlave(Fmi2Slave):
                 raise TypeError(f"valueReference {vr} is not a Real variable")
             setattr(self, reals[vr], value)
 
+    # FMU state: pythonfmu saves only the registered variables; an FMU's state
+    # is all of it (the stepper, the protocol position, the failure), as JSON.
+    def _get_fmu_state(self):
+        return {"variables": {v.name: getattr(self, v.name) for v in self.VARIABLES},
+                "failure": self.failure, "t_next": self.t_next,
+                "internal": self.internal_state()}
+
+    def _set_fmu_state(self, state):
+        try:
+            for name, value in state["variables"].items():
+                setattr(self, name, value)
+            self.failure, self.t_next = state["failure"], state["t_next"]
+            self.restore_internal(state["internal"])
+        except Exception as exc:  # an escaping exception would be fmi2Fatal
+            self.fail(f"fmi2SetFMUstate: not a state of this FMU ({exc!r})")
+
+    def internal_state(self):
+        """JSON-serializable state beyond the variables (None before initialization)."""
+        raise NotImplementedError
+
+    def restore_internal(self, state):
+        raise NotImplementedError
+
     def parameters(self):
         """The current values of the parameters, by name."""
         return {v.name: getattr(self, v.name) for v in self.VARIABLES if v.causality == "parameter"}

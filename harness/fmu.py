@@ -9,6 +9,7 @@ read and write its record arrays in place.
 
 import atexit
 import ctypes
+import itertools
 import os
 import shutil
 import tempfile
@@ -33,6 +34,22 @@ _STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes
 
 
 _EXTRACTED = {}
+
+# fmpy's logger proxy (which formats the variadic message in C) keeps the one
+# Python callback it was last given in a global, so per-instance callbacks
+# would all report to the newest instance. One callback for all, dispatching
+# on the componentEnvironment, which the proxy passes through.
+_INSTANCES = {}
+_KEYS = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message):
+    fmu = _INSTANCES.get(env)
+    if fmu is not None:
+        fmu._log(status, category, message)
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
 
 
 def _extracted(path):
@@ -98,9 +115,12 @@ class Fmu:
                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
                                 instanceName=instance_name)
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = _LOGGER
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._key = next(_KEYS)
+        self._callbacks.componentEnvironment = self._key
+        _INSTANCES[self._key] = self
         addLoggerProxy(ctypes.byref(self._callbacks))   # formats the variadic message in C
         self.parameters = dict(parameters or {})
         self.logging = bool(logging)
@@ -118,7 +138,7 @@ class Fmu:
 
     # -- logging and errors --------------------------------------------------
 
-    def _log(self, env, instance, status, category, message):
+    def _log(self, status, category, message):
         self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
 
     def last_reason(self):
@@ -160,21 +180,59 @@ class Fmu:
             raise FmuError(self.name, "fmi2Instantiate", 4, self.last_reason()) from None
         self.component = self._slave.component
         self._instantiated = True
+        self.reinitialize(start_time, start_values)
+
+    # -- FMU state and reset (fmpy's calls, with the FMU's reason on failure) -----
+
+    def get_state(self):
+        """``fmi2GetFMUstate``: an opaque handle of the whole state."""
+        return self._state_call("getFMUstate")
+
+    def set_state(self, state):
+        self._state_call("setFMUstate", state)
+
+    def free_state(self, state):
+        self._state_call("freeFMUstate", state)
+
+    def serialize_state(self, state):
+        """``fmi2SerializeFMUstate``: the state as bytes."""
+        return bytes(self._state_call("serializeFMUstate", state))
+
+    def deserialize_state(self, data):
+        return self._state_call("deSerializeFMUstate", bytes(data))
+
+    def reset(self):
+        """``fmi2Reset``; the instance is then as freshly instantiated (call initialize again)."""
+        self._state_call("reset")
+        self._initialized = False
+
+    def reinitialize(self, start_time, start_values=None):
+        """Set up, set start values and end initialization of an instantiated (or reset) FMU."""
         self._call("setupExperiment", None, start_time)
         self._call("enterInitializationMode")
-        values = dict(self.parameters, **(start_values or {}))
-        for name, value in values.items():
-            var = self.variables[name]
-            if var.type == "Real":
-                self._call("setReal", [var.valueReference], [float(value)])
-            elif var.type in ("Integer", "Enumeration"):
-                self._call("setInteger", [var.valueReference], [int(value)])
-            elif var.type == "Boolean":
-                self._call("setBoolean", [var.valueReference], [bool(value)])
-            else:
-                self._call("setString", [var.valueReference], [str(value)])
+        for name, value in dict(self.parameters, **(start_values or {})).items():
+            self.set(name, value)
         self._call("exitInitializationMode")
         self._initialized = True
+
+    def set(self, name, value):
+        """Set one variable by name, with the call that fits its type."""
+        var = self.variables[name]
+        if var.type == "Real":
+            self._call("setReal", [var.valueReference], [float(value)])
+        elif var.type in ("Integer", "Enumeration"):
+            self._call("setInteger", [var.valueReference], [int(value)])
+        elif var.type == "Boolean":
+            self._call("setBoolean", [var.valueReference], [bool(value)])
+        else:
+            self._call("setString", [var.valueReference], [str(value)])
+
+    def _state_call(self, function, *args):
+        try:
+            return getattr(self._slave, function)(*args)
+        except FMICallException as exc:
+            raise FmuError(self.name, f"fmi2{function[0].upper()}{function[1:]}", exc.status,
+                           self.last_reason()) from None
 
     def get(self, names):
         """Values of Real or Integer variables, by name, as a list."""
@@ -202,6 +260,7 @@ class Fmu:
                 self._slave.freeInstance()
         finally:
             self._instantiated = self._initialized = False
+            _INSTANCES.pop(self._key, None)
 
     # -- per-step calls on raw addresses ----------------------------------------
 

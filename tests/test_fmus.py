@@ -298,3 +298,19 @@ def test_no_memory_error_in_the_fmu_binaries_up_to_process_exit(fmu_dir, tmp_pat
     ours = [b for b in blocks if re.search(r"== (Invalid|Mismatched|Conditional)", b)
             and re.search(r"pythonfmu-export|MaglevPlant\.so", b)]
     assert not ours, ours[0]
+
+
+def test_each_instance_gets_its_own_messages(fmu_dir):
+    """fmpy's logger proxy keeps one global callback; the harness dispatches per instance."""
+    c1 = Fmu(fmu_dir / "MultiscaleController.fmu", "c1")
+    c2 = Fmu(fmu_dir / "MultiscaleController.fmu", "c2")
+    p = Fmu(fmu_dir / "MaglevPlant.fmu", "p")
+    try:
+        for f in (c1, c2, p):
+            f.initialize(0.0)
+        with pytest.raises(FmuError, match="c1: fmi2DoStep: expected currentCommunicationPoint"):
+            c1.do_step(1.0, 2e-4)
+        assert len(c1.messages) == 1 and not c2.messages and not p.messages
+    finally:
+        for f in (c1, c2, p):
+            f.close()

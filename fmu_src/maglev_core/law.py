@@ -119,10 +119,25 @@ class SampledLaw:
         self._rows = tuple(tuple(row) for row in M.tolist())
         self.reset()
 
+    #: Attributes that make up the stepper's state (see :meth:`get_state`).
+    STATE = ("s", "u")
+
     def reset(self):
         """Back to ``x_m = xm0``, ``xi = 0``, ``u = 0`` (no command before the first sample)."""
         self.s = list(self.s0)
         self.u = [0.0] * self.r
+
+    def get_state(self):
+        """The whole state as a dict of JSON-serializable copies."""
+        return {k: (list(v) if isinstance(v, list) else v)
+                for k, v in ((k, getattr(self, k)) for k in self.STATE)}
+
+    def set_state(self, state):
+        """Restore a state from :meth:`get_state`; unknown or missing keys are an error."""
+        if set(state) != set(self.STATE):
+            raise DesignError(f"law state: expected keys {sorted(self.STATE)}, got {sorted(state)}")
+        for k, v in state.items():
+            setattr(self, k, list(v) if isinstance(v, list) else v)
 
     @property
     def xm(self):
@@ -152,6 +167,8 @@ def _rows(M):
 
 class _SwitchingLaw(SampledLaw):
     """Mode 0's states plus what modes 2 and 3 need: C', the previous setpoint, a counter."""
+
+    STATE = SampledLaw.STATE + ("r_prev", "step_size", "since")
 
     def __init__(self, A, B, Cp, design, Ts, mode, xm0):
         self._cp = _rows(as_matrix("C'", Cp))
@@ -185,6 +202,8 @@ class GainSwitchingLaw(_SwitchingLaw):
     switch_time, ramp_time : float
         Seconds at the tracking gains after a change, then of the linear blend.
     """
+
+    STATE = _SwitchingLaw.STATE + ("lam",)
 
     def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time):
         super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0)
@@ -240,6 +259,8 @@ class IntegralResetLaw(_SwitchingLaw):
     reset_band : float
         Fraction of the step: the integral restarts once ``|C' y - r| <= reset_band * |step|``.
     """
+
+    STATE = _SwitchingLaw.STATE + ("frozen",)
 
     def __init__(self, A, B, Cp, design, Ts, xm0, reset_band):
         self.reset_band = float(reset_band)

@@ -1,0 +1,135 @@
+"""FMI behaviour an importer relies on: FMU state, serialization, reset, variable step size."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from harness.fmu import Fmu
+from harness.scenario import Scenario, simulate
+
+pytestmark = pytest.mark.fmu
+H = 2e-4
+
+DRIVER = textwrap.dedent('''
+    def drive(c, p, k_from, k_to, h=2e-4):
+        """Gauss-Seidel steps by name, with a setpoint change at k = 100."""
+        out = []
+        for k in range(k_from, k_to):
+            t = k * h
+            y = p.get(["y_pos", "y_vel"])
+            c.set("r", 1e-3 if k < 100 else 0.4e-3)
+            c.set("y_pos", y[0])
+            c.set("y_vel", y[1])
+            c.do_step(t, h)
+            p.set("u", c.get(["u"])[0])
+            p.do_step(t, h)
+            out.append(c.get(["u", "xm_pos", "xm_vel", "xi"]) + p.get(["x_pos", "x_vel"]))
+        return out
+''')
+exec(DRIVER)
+
+
+def pair(fmu_dir, mode):
+    c = Fmu(fmu_dir / "MultiscaleController.fmu", f"c{mode}", {"mode": mode})
+    p = Fmu(fmu_dir / "MaglevPlant.fmu", f"p{mode}")
+    c.initialize(0.0)
+    p.initialize(0.0)
+    return c, p
+
+
+@pytest.mark.parametrize("mode", [0, 1, 2, 3])
+def test_restored_state_replays_bit_identically(fmu_dir, mode):
+    """Save at t1 (mid-transient, mode 2 on its tracking gains, mode 3 frozen), restore, replay."""
+    c, p = pair(fmu_dir, mode)
+    try:
+        drive(c, p, 0, 120)
+        sc, sp = c.get_state(), p.get_state()
+        first = drive(c, p, 120, 400)
+        c.set_state(sc)
+        p.set_state(sp)
+        again = drive(c, p, 120, 400)
+        assert again == first                      # bit-identical, every output, every step
+        c.free_state(sc)
+        p.free_state(sp)
+    finally:
+        c.close()
+        p.close()
+
+
+SERIALIZED = textwrap.dedent('''
+    import json, sys
+    from harness.fmu import Fmu
+    DRIVER
+    fmus, mode, task, path = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
+    c = Fmu(f"{fmus}/MultiscaleController.fmu", "c", {"mode": mode})
+    p = Fmu(f"{fmus}/MaglevPlant.fmu", "p")
+    c.initialize(0.0)
+    p.initialize(0.0)
+    if task == "save":
+        drive(c, p, 0, 120)
+        blobs = [f.serialize_state(f.get_state()).hex() for f in (c, p)]
+        rest = drive(c, p, 120, 300)
+        json.dump({"blobs": blobs, "rest": rest}, open(path, "w"))
+    else:
+        saved = json.load(open(path))
+        for f, blob in zip((c, p), saved["blobs"]):
+            f.set_state(f.deserialize_state(bytes.fromhex(blob)))
+        print(json.dumps(drive(c, p, 120, 300)))
+    c.close()
+    p.close()
+''').replace("DRIVER", DRIVER)
+
+
+@pytest.mark.parametrize("mode", [1, 2])
+def test_serialized_state_restores_in_a_fresh_process(fmu_dir, tmp_path, mode):
+    saved = tmp_path / "state.json"
+    for task in ("save", "load"):
+        proc = subprocess.run([sys.executable, "-c", SERIALIZED, str(fmu_dir), str(mode), task,
+                               str(saved)], capture_output=True, text=True, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr[-1500:]
+    assert json.loads(proc.stdout) == json.loads(saved.read_text())["rest"]
+
+
+def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir):
+    from harness.fmu import FmuError
+    c = Fmu(fmu_dir / "MultiscaleController.fmu", "c")
+    p = Fmu(fmu_dir / "MaglevPlant.fmu", "p")
+    c.initialize(0.0)
+    p.initialize(0.0)
+    try:
+        blob = p.serialize_state(p.get_state())          # a plant's state into a controller
+        with pytest.raises(FmuError, match="fmi2SetFMUstate: not a state of this FMU") as info:
+            c.set_state(c.deserialize_state(blob))
+        assert info.value.status == 3
+    finally:
+        c.close()
+        p.close()
+
+
+def test_reset_returns_to_the_freshly_instantiated_state(fmu_dir):
+    c, p = pair(fmu_dir, 1)
+    try:
+        fresh = drive(c, p, 0, 200)
+        for f in (c, p):
+            f.reset()
+            f.reinitialize(0.0)
+        assert drive(c, p, 0, 200) == fresh
+    finally:
+        c.close()
+        p.close()
+
+
+def test_controller_samples_only_at_its_instants_in_the_fmu(fmu_dir):
+    """Gauss-Seidel at h = Ts/4 gives the samples of h = Ts (plant exact, controller at Ts)."""
+    coarse = simulate(Scenario(mode="conventional", duration=0.1), fmu_dir)
+    fine = simulate(Scenario(mode="conventional", duration=0.1, h=H / 4), fmu_dir)
+    for key in ("plant.x_pos", "plant.x_vel", "controller.xi", "controller.u"):
+        a, b = fine[key][::4], coarse[key]
+        assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), key
+    # the command is held between samples
+    u = fine["controller.u"][1:]
+    assert np.all(u[0::4] == u[1::4]) and np.all(u[1::4] == u[2::4])
