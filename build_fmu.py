@@ -109,6 +109,19 @@ def complete_model_description(xml_bytes, variables, units):
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
+def python_env():
+    """resources/python_env.txt: the libpython and site-packages of the building Python.
+
+    The shim uses them only in a process without Python (a C host): a pythonfmu
+    FMU runs with the interpreter and packages of the machine it meets.
+    """
+    import sysconfig
+
+    lib = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME") or "")
+    paths = [p for p in sys.path if p.endswith("site-packages")]
+    return f"libpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n"
+
+
 def repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
     """Write ``out_fmu``: pythonfmu's archive with our binaries and modelDescription."""
     inner = None
@@ -127,6 +140,7 @@ def repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
         zout.writestr(f"binaries/{PLATFORM}/{INNER_LIBRARY}", inner)
         zout.write(shim, f"binaries/{PLATFORM}/{model_identifier}.so")
         zout.writestr("modelDescription.xml", md_bytes)
+        zout.writestr("resources/python_env.txt", python_env())
 
 
 SMOKE = textwrap.dedent("""

@@ -27,7 +27,17 @@
  *     safe: the shim calls pythonfmu's finalizePythonInterpreter when its last
  *     instance is freed in a Python process (where that only ends a thread
  *     that has nothing to do), and from an atexit handler, which runs before
- *     the C++ static destructors, in any process.
+ *     the C++ static destructors, in any process. In a process without Python
+ *     (where finalizing ends the interpreter that every pythonfmu FMU of the
+ *     process shares) only at exit: the shim pins itself (RTLD_NODELETE).
+ *
+ *  6. A host without Python. pythonfmu's library needs the Python C API from
+ *     the process. If the process has none, the shim loads the libpython that
+ *     built the FMU (resources/python_env.txt, or $FMU_PYTHON_LIBRARY) with
+ *     RTLD_GLOBAL first, and points the interpreter pythonfmu then starts at
+ *     that Python's home and site-packages (PYTHONHOME, PYTHONPATH, unless
+ *     already set), so a C host needs no environment on a machine that has
+ *     that Python.
  *
  * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code fmi2_shim.c -ldl
  */
@@ -85,14 +95,67 @@ static void release_inner(void)
     pthread_mutex_unlock(&inner_lock);
 }
 
+/* Value of `key=...` in resources/python_env.txt, or NULL (caller frees). */
+static char *python_env(const char *resources, const char *key)
+{
+    char path[4096], line[8192];
+    size_t n = strlen(key);
+    char *value = NULL;
+    FILE *f;
+
+    snprintf(path, sizeof path, "%s/python_env.txt", resources);
+    f = fopen(path, "r");
+    if (!f) return NULL;
+    while (!value && fgets(line, sizeof line, f)) {
+        if (strncmp(line, key, n) == 0 && line[n] == '=') {
+            line[strcspn(line, "\r\n")] = '\0';
+            value = strdup(line + n + 1);
+        }
+    }
+    fclose(f);
+    return value;
+}
+
+/* Make the Python C API available when the process has none (a C host). */
+static int ensure_python(const char *resources, char *why, size_t len)
+{
+    const char *lib;
+    char *recorded = NULL, *path;
+
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) return 1;
+    lib = getenv("FMU_PYTHON_LIBRARY");
+    if (!lib || !*lib) lib = recorded = python_env(resources, "libpython");
+    if (!lib) {
+        snprintf(why, len, "shim: no Python in this process and no libpython recorded in "
+                 "%s/python_env.txt: set FMU_PYTHON_LIBRARY", resources);
+        return 0;
+    }
+    if (!dlopen(lib, RTLD_NOW | RTLD_GLOBAL)) {
+        snprintf(why, len, "shim: no Python in this process and %s cannot be loaded: %s "
+                 "(set FMU_PYTHON_LIBRARY to the libpython of a Python with numpy and scipy)",
+                 lib, dlerror());
+        free(recorded);
+        return 0;
+    }
+    free(recorded);
+    path = python_env(resources, "home");
+    if (path && !getenv("PYTHONHOME")) setenv("PYTHONHOME", path, 0);
+    free(path);
+    path = python_env(resources, "path");
+    if (path && !getenv("PYTHONPATH")) setenv("PYTHONPATH", path, 0);
+    free(path);
+    return 1;
+}
+
 /* Load the library beside this one; on failure write the reason to `why`. */
-static int load_inner(char *why, size_t len)
+static int load_inner(const char *resources, char *why, size_t len)
 {
     Dl_info info;
     char path[4096];
     const char *slash;
 
     if (inner.handle) return 1;
+    if (!ensure_python(resources, why, len)) return 0;
     if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
         snprintf(why, len, "shim: cannot locate its own binary (dladdr failed)");
         return 0;
@@ -117,7 +180,12 @@ static int load_inner(char *why, size_t len)
         int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
         inner.python_host = is_initialized && is_initialized();
     }
-    atexit(finalize_inner);           /* runs before the C++ destructors registered earlier */
+    /* Stay loaded until the process exits, so that the handler below runs then
+     * (and not when a host unloads this FMU while another one still uses the
+     * interpreter pythonfmu started), before the C++ destructors registered
+     * when pythonfmu's library was loaded. */
+    dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+    atexit(finalize_inner);
     return 1;
 }
 
@@ -185,11 +253,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Shim *s;
 
     if (!functions || !functions->logger) return NULL;
+    resources = decode_uri(fmuResourceLocation ? fmuResourceLocation : "");
+    if (!resources) return NULL;
     pthread_mutex_lock(&inner_lock);
-    if (!load_inner(why, sizeof why)) {
+    if (!load_inner(resources + (strncmp(resources, "file://", 7) == 0 ? 7 : 0),
+                    why, sizeof why)) {
         pthread_mutex_unlock(&inner_lock);
         functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
                           "logStatusFatal", "%s", why);
+        free(resources);
         return NULL;
     }
     inner.live++;                     /* keeps the library while instantiating */
@@ -197,6 +269,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s = (Shim *)calloc(1, sizeof *s);
     if (!s) {
         release_inner();
+        free(resources);
         return NULL;
     }
     s->host = *functions;
@@ -205,13 +278,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->mine.componentEnvironment = s;
     s->loggingOn = loggingOn;
     s->name = strdup(instanceName ? instanceName : "");
-    resources = decode_uri(fmuResourceLocation ? fmuResourceLocation : "");
-    if (s->name && resources && strchr(resources, '%')) {
+    if (s->name && strchr(resources, '%')) {
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
                           "logStatusError", "%s: resource folder %s contains a '%%', which "
                           "pythonfmu cannot handle: extract the FMU to another folder",
                           instanceName, resources);
-    } else if (s->name && resources) {
+    } else if (s->name) {
         s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, resources,
                                      &s->mine, visible, fmi2True);
     }
