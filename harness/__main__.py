@@ -7,6 +7,7 @@
         [--random-load SIGMA@HZ] [--seed S] --out DIR
     python -m harness paper [--out DIR]         the paper's experiments, report.md
     python -m harness ssp FILE [--order O] [--out DIR]   run an SSP archive
+    python -m harness crosscheck [--out DIR]    FMI cross-check reference results
     python -m harness bench                     per-step cost and real-time factor
 
 A failure prints one line, ``harness: <reason>``, exits with status 1 and
@@ -148,6 +149,13 @@ def cmd_ssp(args):
         print(f"wrote {args.out}/result.csv")
 
 
+def cmd_crosscheck(args):
+    from .crosscheck import write_cross_check
+
+    for model, folder in write_cross_check(args.fmus, args.out).items():
+        print(f"{model}: {folder}")
+
+
 def cmd_bench(args):
     from .bench import bench
 
@@ -195,6 +203,10 @@ def parser():
     sp.add_argument("--stop", type=float, help="stop time in s (default: the archive's)")
     sp.add_argument("--out", help="folder for result.csv")
     sp.set_defaults(func=cmd_ssp)
+
+    cc = sub.add_parser("crosscheck", help="reference results in the FMI cross-check layout")
+    cc.add_argument("--out", default=str(HERE / "artifacts" / "cross-check"))
+    cc.set_defaults(func=cmd_crosscheck)
 
     b = sub.add_parser("bench", help="cost per communication step and real-time factor")
     b.add_argument("--duration", type=float, default=1.0)
