@@ -86,7 +86,7 @@ def cmd_step(args):
                   q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
                   noise_vel=args.noise_vel, loads=[parse_at(s) for s in args.load],
                   setpoints=[parse_at(s) for s in args.setpoint], band_load=band,
-                  seed=args.seed)
+                  seed=args.seed, flavour=args.flavour)
     _, metrics = _run(sc, args.fmus, Path(args.out), f"{args.amplitude:g} m step, {sc.label()}, {sc.order}")
     print(_table([(sc.label(), metrics)]))
     print(f"wrote {args.out}/result.csv, metrics.json, response.png")
@@ -97,7 +97,8 @@ def cmd_demo(args):
     runs, rows = [], []
     for mode in ("multiscale", "conventional"):
         sc = Scenario(mode=mode, amplitude=1e-3, duration=0.3, q_int=1e12,
-                      noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed)
+                      noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed,
+                      flavour=args.flavour)
         result, metrics = _run(sc, args.fmus, out / mode, f"1-mm step, {sc.label()}")
         runs.append((sc.label(), result))
         rows.append((sc.label(), metrics))
@@ -122,7 +123,7 @@ def cmd_paper(args):
     from .report import claims
 
     print(f"reproducing the paper into {args.out}")
-    summary = run_paper(args.fmus, args.out, only=args.only)
+    summary = run_paper(args.fmus, args.out, only=args.only, flavour=args.flavour)
     for where, claim, paper, ours, verdict in claims(summary):
         print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
@@ -159,12 +160,14 @@ def cmd_crosscheck(args):
 def cmd_bench(args):
     from .bench import bench
 
-    bench(args.fmus, duration=args.duration, repeat=args.repeat)
+    bench(args.fmus, duration=args.duration, repeat=args.repeat, flavour=args.flavour)
 
 
 def parser():
     p = argparse.ArgumentParser(prog="python -m harness", description=__doc__.split("\n\n")[0])
     p.add_argument("--fmus", default=str(DEFAULT_FMUS), help="folder with the built FMUs")
+    p.add_argument("--flavour", choices=("python", "native"), default="python",
+                   help="pythonfmu FMUs, or the C FMUs of build_fmu.py --native")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("step", help="one setpoint step of the closed loop")

@@ -67,11 +67,11 @@ def _peak_alloc(fn):
     return peak
 
 
-def bench(fmu_dir, duration=1.0, repeat=3):
+def bench(fmu_dir, duration=1.0, repeat=3, flavour="python"):
     """Run the benchmark and print its figures; returns them as a dict."""
-    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration)
+    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration, flavour=flavour)
     n = sc.n_steps
-    paths = fmu_paths(fmu_dir)
+    paths = fmu_paths(fmu_dir, flavour)
     probe = Fmu(paths["MultiscaleController"], "probe")
     try:
         probe.initialize(0.0)
@@ -117,8 +117,8 @@ def bench(fmu_dir, duration=1.0, repeat=3):
         "process_peak_rss_mib": rss,
         "final_position_difference_m": abs(x_end - x_base),
     }
-    print(f"benchmark: {duration:g} s of closed loop at {1 / H:g} Hz = {n} communication "
-          f"steps, best of {repeat}, one core")
+    print(f"benchmark ({flavour} FMUs): {duration:g} s of closed loop at {1 / H:g} Hz = {n} "
+          f"communication steps, best of {repeat}, one core")
     print(f"  FMUs, first run (extract, import, instantiate, design, step, free)"
           f"  {cold_wall * 1e3:8.1f} ms   real-time factor {duration / cold_wall:6.1f}")
     print(f"  FMUs, whole run (instantiate, design, step, free; extracted once)"

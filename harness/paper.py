@@ -28,8 +28,8 @@ MODEL = {"a21": 5477.53, "b2": 3.19}
 # -- helpers -----------------------------------------------------------------
 
 def _sim(ctx, mode="multiscale", q_int=1e12, amplitude=1e-3, duration=1.0, **kw):
-    return simulate(Scenario(mode=mode, q_int=q_int, amplitude=amplitude, duration=duration, **kw),
-                    ctx["fmus"])
+    return simulate(Scenario(mode=mode, q_int=q_int, amplitude=amplitude, duration=duration,
+                             flavour=ctx["flavour"], **kw), ctx["fmus"])
 
 
 def _csv(path, columns):
@@ -353,19 +353,20 @@ EXPERIMENTS = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": f
                "load": load, "noise": noise, "alternatives": alternatives, "robustness": robustness}
 
 
-def context(fmu_dir, out):
-    """What the experiments share: the FMU folder, the output folder, the FMU's design."""
+def context(fmu_dir, out, flavour="python"):
+    """What the experiments share: the FMU folder and flavour, the output folder, the design."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = fmu_paths(fmu_dir)
-    return {"fmus": fmu_dir, "out": out, "design": read_design(paths["MultiscaleController"])}
+    paths = fmu_paths(fmu_dir, flavour)
+    return {"fmus": fmu_dir, "flavour": flavour, "out": out,
+            "design": read_design(paths["MultiscaleController"])}
 
 
-def run_paper(fmu_dir, out, only=None, progress=print):
+def run_paper(fmu_dir, out, only=None, progress=print, flavour="python"):
     """Run the experiments (all, or the names in ``only``); write summary.json and report.md."""
     from .report import write_report
 
-    ctx = context(fmu_dir, out)
+    ctx = context(fmu_dir, out, flavour)
     summary = {}
     for name, fn in EXPERIMENTS.items():
         if only and name not in only:

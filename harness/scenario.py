@@ -55,6 +55,7 @@ class Scenario:
     h: float = H
     controller: dict = field(default_factory=dict)
     plant: dict = field(default_factory=dict)
+    flavour: str = "python"
 
     @property
     def n_steps(self):
@@ -67,13 +68,23 @@ class Scenario:
         return f"{names.get(self.mode, self.mode)} (q_int = {self.q_int:g})"
 
 
-def fmu_paths(fmu_dir):
-    """Paths of the two FMUs in ``fmu_dir``; a clear error if one is missing."""
+FLAVOURS = {"python": "", "native": "Native"}
+
+
+def fmu_paths(fmu_dir, flavour="python"):
+    """Paths of the two FMUs of a flavour in ``fmu_dir``, keyed by the Python names.
+
+    ``python``: the pythonfmu FMUs; ``native``: the C FMUs of ``build_fmu.py --native``.
+    """
+    if flavour not in FLAVOURS:
+        raise ValueError(f"flavour must be one of {sorted(FLAVOURS)}, got {flavour!r}")
     fmu_dir = Path(fmu_dir)
-    paths = {name: fmu_dir / f"{name}.fmu" for name in ("MultiscaleController", "MaglevPlant")}
+    suffix = FLAVOURS[flavour]
+    paths = {name: fmu_dir / f"{name}{suffix}.fmu" for name in ("MultiscaleController", "MaglevPlant")}
     for name, path in paths.items():
         if not path.is_file():
-            raise FileNotFoundError(f"{path} not found: run `python build_fmu.py` first")
+            hint = "python build_fmu.py --native" if suffix else "python build_fmu.py"
+            raise FileNotFoundError(f"{path} not found: run `{hint}` first")
     return paths
 
 
@@ -81,7 +92,7 @@ def simulate(sc, fmu_dir, progress=False):
     """Run the scenario; return :class:`harness.master.Result` (raises RunError)."""
     if sc.mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
-    paths = fmu_paths(fmu_dir)
+    paths = fmu_paths(fmu_dir, sc.flavour)
     n = sc.n_steps
     controller = Fmu(paths["MultiscaleController"], "controller",
                      dict({"mode": MODES[sc.mode], "q_int": sc.q_int}, **sc.controller))
