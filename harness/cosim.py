@@ -49,13 +49,13 @@ def _record(ex, slaves, names, n_steps):
 SIGNALS = ("plant.x_pos", "plant.x_vel", "plant.y_pos", "controller.u", "controller.xi")
 
 
-def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H):
+def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H, flavour="python"):
     """The paper's loop built in libcosim by hand: connections and initial values via its API."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     _quiet()
-    paths = fmu_paths(fmu_dir)
+    paths = fmu_paths(fmu_dir, flavour)
     ex = CosimExecution.from_step_size(step_size=int(round(h * NS)))
     slaves = {"controller": ex.add_local_slave(CosimLocalSlave(
                   fmu_path=str(paths["MultiscaleController"]), instance_name="controller")),

@@ -12,9 +12,9 @@ sys.path.insert(0, str(ROOT))
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
-    """Build, validate and smoke-run both FMUs into a fresh folder (build_fmu.build)."""
+    """Build, validate and smoke-run all four FMUs into a fresh folder (build_fmu.build)."""
     import build_fmu
 
     out = tmp_path_factory.mktemp("fmus")
-    build_fmu.build(out)
+    build_fmu.build(out, native=True)
     return out

@@ -28,16 +28,16 @@ def host(tmp_path_factory):
     return out
 
 
-def run_host(host, fmu_dir, tmp_path, n=1500, r=1e-3, env=None):
+def run_host(host, fmu_dir, tmp_path, n=1500, r=1e-3, env=None, suffix=""):
     args = []
     vrs = {}
     for name in ("MultiscaleController", "MaglevPlant"):
         folder = tmp_path / name
-        with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
+        with zipfile.ZipFile(fmu_dir / f"{name}{suffix}.fmu") as z:
             z.extractall(folder)
-        md = read_model_description(str(fmu_dir / f"{name}.fmu"))
+        md = read_model_description(str(fmu_dir / f"{name}{suffix}.fmu"))
         vrs[name] = {v.name: v.valueReference for v in md.modelVariables}
-        args += [str(folder), name, md.guid]
+        args += [str(folder), name + suffix, md.guid]
     c, p = vrs["MultiscaleController"], vrs["MaglevPlant"]
     args += [str(c[v]) for v in ("r", "y_pos", "y_vel", "u", "xi")]
     args += [str(p[v]) for v in ("u", "y_pos", "y_vel", "x_pos", "x_vel")]
@@ -46,12 +46,13 @@ def run_host(host, fmu_dir, tmp_path, n=1500, r=1e-3, env=None):
                           env={"PATH": "/usr/bin:/bin"} if env is None else env)
 
 
-def test_c_host_without_python_matches_fmpy(host, fmu_dir, tmp_path):
-    proc = run_host(host, fmu_dir, tmp_path)
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_c_host_without_python_matches_fmpy(host, fmu_dir, tmp_path, flavour):
+    proc = run_host(host, fmu_dir, tmp_path, suffix="Native" if flavour == "native" else "")
     assert proc.returncode == 0, proc.stderr[-2000:]
     data = np.loadtxt(io.StringIO(proc.stdout), delimiter=",", skiprows=1)
     assert data.shape == (1500, 5)
-    ours = simulate(Scenario(order="gauss-seidel", duration=0.3), fmu_dir)
+    ours = simulate(Scenario(order="gauss-seidel", duration=0.3, flavour=flavour), fmu_dir)
     # the host prints after step k, at t_(k+1): our row k + 1
     assert np.allclose(data[:, 0], ours["time"][1:1501], rtol=0, atol=1e-15)
     for col, key in ((1, "plant.x_pos"), (2, "plant.x_vel"), (3, "controller.u"),

@@ -33,18 +33,22 @@ DRIVER = textwrap.dedent('''
 exec(DRIVER)
 
 
-def pair(fmu_dir, mode):
-    c = Fmu(fmu_dir / "MultiscaleController.fmu", f"c{mode}", {"mode": mode})
-    p = Fmu(fmu_dir / "MaglevPlant.fmu", f"p{mode}")
+FLAVOURS = {"python": "", "native": "Native"}
+
+
+def pair(fmu_dir, mode, flavour="python"):
+    c = Fmu(fmu_dir / f"MultiscaleController{FLAVOURS[flavour]}.fmu", f"c{mode}", {"mode": mode})
+    p = Fmu(fmu_dir / f"MaglevPlant{FLAVOURS[flavour]}.fmu", f"p{mode}")
     c.initialize(0.0)
     p.initialize(0.0)
     return c, p
 
 
+@pytest.mark.parametrize("flavour", ["python", "native"])
 @pytest.mark.parametrize("mode", [0, 1, 2, 3])
-def test_restored_state_replays_bit_identically(fmu_dir, mode):
+def test_restored_state_replays_bit_identically(fmu_dir, mode, flavour):
     """Save at t1 (mid-transient, mode 2 on its tracking gains, mode 3 frozen), restore, replay."""
-    c, p = pair(fmu_dir, mode)
+    c, p = pair(fmu_dir, mode, flavour)
     try:
         drive(c, p, 0, 120)
         sc, sp = c.get_state(), p.get_state()
@@ -64,9 +68,9 @@ SERIALIZED = textwrap.dedent('''
     import json, sys
     from harness.fmu import Fmu
     DRIVER
-    fmus, mode, task, path = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
-    c = Fmu(f"{fmus}/MultiscaleController.fmu", "c", {"mode": mode})
-    p = Fmu(f"{fmus}/MaglevPlant.fmu", "p")
+    fmus, mode, task, path, suffix = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
+    c = Fmu(f"{fmus}/MultiscaleController{suffix}.fmu", "c", {"mode": mode})
+    p = Fmu(f"{fmus}/MaglevPlant{suffix}.fmu", "p")
     c.initialize(0.0)
     p.initialize(0.0)
     if task == "save":
@@ -84,25 +88,25 @@ SERIALIZED = textwrap.dedent('''
 ''').replace("DRIVER", DRIVER)
 
 
+@pytest.mark.parametrize("flavour", ["python", "native"])
 @pytest.mark.parametrize("mode", [1, 2])
-def test_serialized_state_restores_in_a_fresh_process(fmu_dir, tmp_path, mode):
+def test_serialized_state_restores_in_a_fresh_process(fmu_dir, tmp_path, mode, flavour):
     saved = tmp_path / "state.json"
     for task in ("save", "load"):
         proc = subprocess.run([sys.executable, "-c", SERIALIZED, str(fmu_dir), str(mode), task,
-                               str(saved)], capture_output=True, text=True, cwd=tmp_path)
+                               str(saved), FLAVOURS[flavour]], capture_output=True, text=True,
+                              cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr[-1500:]
     assert json.loads(proc.stdout) == json.loads(saved.read_text())["rest"]
 
 
-def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir):
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir, flavour):
     from harness.fmu import FmuError
-    c = Fmu(fmu_dir / "MultiscaleController.fmu", "c")
-    p = Fmu(fmu_dir / "MaglevPlant.fmu", "p")
-    c.initialize(0.0)
-    p.initialize(0.0)
+    c, p = pair(fmu_dir, 1, flavour)
     try:
         blob = p.serialize_state(p.get_state())          # a plant's state into a controller
-        with pytest.raises(FmuError, match="fmi2SetFMUstate: not a state of this FMU") as info:
+        with pytest.raises(FmuError, match="not a state of this FMU") as info:
             c.set_state(c.deserialize_state(blob))
         assert info.value.status == 3
     finally:
@@ -110,8 +114,9 @@ def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir):
         p.close()
 
 
-def test_reset_returns_to_the_freshly_instantiated_state(fmu_dir):
-    c, p = pair(fmu_dir, 1)
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_reset_returns_to_the_freshly_instantiated_state(fmu_dir, flavour):
+    c, p = pair(fmu_dir, 1, flavour)
     try:
         fresh = drive(c, p, 0, 200)
         for f in (c, p):
@@ -123,10 +128,11 @@ def test_reset_returns_to_the_freshly_instantiated_state(fmu_dir):
         p.close()
 
 
-def test_controller_samples_only_at_its_instants_in_the_fmu(fmu_dir):
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_controller_samples_only_at_its_instants_in_the_fmu(fmu_dir, flavour):
     """Gauss-Seidel at h = Ts/4 gives the samples of h = Ts (plant exact, controller at Ts)."""
-    coarse = simulate(Scenario(mode="conventional", duration=0.1), fmu_dir)
-    fine = simulate(Scenario(mode="conventional", duration=0.1, h=H / 4), fmu_dir)
+    coarse = simulate(Scenario(mode="conventional", duration=0.1, flavour=flavour), fmu_dir)
+    fine = simulate(Scenario(mode="conventional", duration=0.1, h=H / 4, flavour=flavour), fmu_dir)
     for key in ("plant.x_pos", "plant.x_vel", "controller.xi", "controller.u"):
         a, b = fine[key][::4], coarse[key]
         assert np.max(np.abs(a - b)) <= 1e-9 * np.max(np.abs(b)), key

@@ -96,8 +96,8 @@ int model_exit_initialization(State *s, char *why, size_t len)
     m->track_u[3] = DESIGN_FT;
     m->track_u[4] = -KT[0];
     m->track_u[5] = -KT[1];
-    m->k_switch = lround(R[R_switch_time] / Ts);
-    m->k_ramp = lround(R[R_ramp_time] / Ts);
+    m->k_switch = (long)(R[R_switch_time] / Ts + 0.5);   /* both >= 0: round half up */
+    m->k_ramp = (long)(R[R_ramp_time] / Ts + 0.5);
     if (m->k_ramp < 1) m->k_ramp = 1;
     m->mode = mode;
     m->Ts = Ts;

@@ -38,8 +38,9 @@ void zoh2(const double A[2][2], const double B[2], double h, double Ad[2][2], do
         norm *= 0.5;
         squarings++;
     }
-    for (i = 0; i < 3; ++i)
-        for (j = 0; j < 3; ++j) M[i][j] = ldexp(M[i][j], -squarings);
+    for (k = 0; k < squarings; ++k)      /* exact: scaling by a power of two */
+        for (i = 0; i < 3; ++i)
+            for (j = 0; j < 3; ++j) M[i][j] *= 0.5;
     memcpy(P, E, sizeof P);
     for (k = 1; k <= 20; ++k) {          /* E = sum M^k / k! */
         mul3(P, M, P);
