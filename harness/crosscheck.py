@@ -17,7 +17,7 @@ import numpy as np
 
 from .fmu import Fmu
 from .master import run
-from .scenario import Scenario, fmu_paths, simulate
+from .scenario import FLAVOURS, Scenario, fmu_paths, simulate
 
 __all__ = ["write_cross_check", "TOOL", "VERSION"]
 
@@ -38,15 +38,28 @@ def model_folder(out, model):
 
 
 def write_cross_check(fmu_dir, out):
-    """Regenerate the cross-check folders; returns {model: folder}."""
-    sc = Scenario(**SCENARIO)
+    """Regenerate the cross-check folders of every FMU present; returns {model: folder}."""
+    written = {}
+    for flavour, suffix in FLAVOURS.items():
+        try:
+            paths = fmu_paths(fmu_dir, flavour)
+        except FileNotFoundError:
+            if flavour == "python":
+                raise
+            continue                     # the native FMUs were not built
+        written.update(_write_flavour(fmu_dir, out, flavour, suffix, paths))
+    return written
+
+
+def _write_flavour(fmu_dir, out, flavour, suffix, paths):
+    sc = Scenario(flavour=flavour, **SCENARIO)
     loop = simulate(sc, fmu_dir)
-    paths = fmu_paths(fmu_dir)
     t = loop["time"]
     n = len(t)
     written = {}
-    for inst, model in INSTANCES.items():
-        fmu = Fmu(paths[model], inst)
+    for inst, base in INSTANCES.items():
+        model = base + suffix
+        fmu = Fmu(paths[base], inst)
         names = [v.name for v in fmu.md.modelVariables]
         kinds = {v.name: v.causality for v in fmu.md.modelVariables}
         inputs = {v: loop[f"{inst}.{v}"] for v in names
@@ -58,7 +71,7 @@ def write_cross_check(fmu_dir, out):
         if folder.exists():
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
-        shutil.copy2(paths[model], folder / f"{model}.fmu")
+        shutil.copy2(paths[base], folder / f"{model}.fmu")
         _write_csv(folder / f"{model}_in.csv", t, inputs)
         _write_csv(folder / f"{model}_ref.csv", t, outputs)
         (folder / f"{model}_ref.opt").write_text(

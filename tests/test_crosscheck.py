@@ -13,7 +13,9 @@ pytestmark = pytest.mark.fmu
 
 #: The plant alone is open-loop unstable (pole at +71.2 rad/s): driven by the
 #: recorded force, rounding differences of 1e-16 grow by exp(71.2 * 0.3) ~ 2e9.
-TOLERANCE = {"MultiscaleController": 1e-12, "MaglevPlant": 1e-5}
+TOLERANCE = {"MultiscaleController": 1e-12, "MaglevPlant": 1e-5,
+             "MultiscaleControllerNative": 1e-12, "MaglevPlantNative": 1e-5}
+MODELS = sorted(TOLERANCE)
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +27,7 @@ def cross_check(fmu_dir, tmp_path_factory):
     return out / "fmus" / "2.0" / "cs" / "linux64" / "multiscale-fmu" / "0.1.0"
 
 
-@pytest.mark.parametrize("model", ["MultiscaleController", "MaglevPlant"])
+@pytest.mark.parametrize("model", MODELS)
 def test_layout_passes_fmpys_cross_check_validation(cross_check, model):
     folder = cross_check / model
     for suffix in (".fmu", "_in.csv", "_ref.csv", "_ref.opt"):
@@ -34,7 +36,7 @@ def test_layout_passes_fmpys_cross_check_validation(cross_check, model):
     assert validate_test_fmu(str(folder)) == []
 
 
-@pytest.mark.parametrize("model", ["MultiscaleController", "MaglevPlant"])
+@pytest.mark.parametrize("model", MODELS)
 def test_fmpy_resimulation_matches_the_reference(cross_check, model):
     folder = cross_check / model
     opts = read_ref_opt_file(str(folder / f"{model}_ref.opt"))

@@ -196,12 +196,14 @@ def test_failure_mid_run_keeps_the_rows_before_it(fmu_dir):
 
 
 @pytest.mark.parametrize("t, h, match", [
-    (0.0, 0.0, "expected communicationStepSize > 0, got 0.0"),
+    (0.0, 0.0, r"expected communicationStepSize > 0, got 0(\.0)?$"),
     (0.0, -2e-4, "expected communicationStepSize > 0"),
-    (1e-3, 2e-4, "expected currentCommunicationPoint = 0.0, got 0.001"),
+    (1e-3, 2e-4, r"expected currentCommunicationPoint = 0(\.0)?, got 0.001"),
 ])
-def test_do_step_rejects_a_wrong_communication_point(fmu_dir, t, h, match):
-    f = Fmu(fmu_dir / "MaglevPlant.fmu", "plant")
+@pytest.mark.parametrize("model", ["MaglevPlant", "MultiscaleController", "MaglevPlantNative",
+                                   "MultiscaleControllerNative"])
+def test_do_step_rejects_a_wrong_communication_point(fmu_dir, t, h, match, model):
+    f = Fmu(fmu_dir / f"{model}.fmu", "fmu")
     f.initialize(0.0)
     try:
         with pytest.raises(FmuError, match=match) as info:
