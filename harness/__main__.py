@@ -16,13 +16,13 @@ still writes what was computed before it.
 
 import argparse
 import numpy as np
-import json
 import sys
 from pathlib import Path
 
 from .master import ORDERS, RunError
 from .plots import plot_responses
-from .scenario import Scenario, simulate, window_metrics, write_csv
+from .files import write_json, write_table
+from .scenario import Scenario, simulate, window_metrics
 from .signals import parse_at
 
 HERE = Path(__file__).resolve().parent.parent
@@ -35,23 +35,10 @@ DEMO_LOAD = (0.15, 0.2)
 METRIC_KEYS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_m", "u_peak")
 
 
-def _json_safe(value):
-    """NaN and infinities are not JSON: they become null (for example 'never settled')."""
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
-
-
-def write_json(path, data):
-    Path(path).write_text(json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")
-
-
 def _write(out, result, sc, title):
     """result.csv, metrics.json and response.png for one run; returns the metrics."""
     out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / "result.csv", result)
+    write_table(out / "result.csv", result.table)
     metrics = window_metrics(sc, result) if len(result.table) > 1 else {}
     write_json(out / "metrics.json", metrics)
     if len(result.table) > 1:
@@ -138,7 +125,7 @@ def cmd_ssp(args):
     except RunError as exc:
         if args.out:
             Path(args.out).mkdir(parents=True, exist_ok=True)
-            write_csv(Path(args.out) / "result.csv", exc.partial)
+            write_table(Path(args.out) / "result.csv", exc.partial.table)
         raise
     last = result.table[-1]
     print(f"{args.file}: {len(result.table)} steps of {result.h:g} s ({result.order})")
@@ -146,7 +133,7 @@ def cmd_ssp(args):
         print(f"  {name:<24} {last[name]: .9g}")
     if args.out:
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        write_csv(Path(args.out) / "result.csv", result)
+        write_table(Path(args.out) / "result.csv", result.table)
         print(f"wrote {args.out}/result.csv")
 
 

@@ -13,8 +13,7 @@ and those at t0 also before initialization ends.
 import shutil
 from pathlib import Path
 
-import numpy as np
-
+from .files import write_columns
 from .fmu import Fmu
 from .master import run
 from .scenario import FLAVOURS, Scenario, fmu_paths, simulate
@@ -25,12 +24,6 @@ TOOL, VERSION = "multiscale-fmu", "0.1.0"
 SCENARIO = dict(mode="multiscale", amplitude=1e-3, duration=0.3, noise_pos=2.5e-9,
                 loads=[(0.15, 0.2)], seed=5)
 INSTANCES = {"controller": "MultiscaleController", "plant": "MaglevPlant"}
-
-
-def _write_csv(path, time, columns):
-    names = ["time"] + list(columns)
-    data = np.column_stack([time] + [columns[n] for n in columns])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
 
 
 def model_folder(out, model):
@@ -72,8 +65,8 @@ def _write_flavour(fmu_dir, out, flavour, suffix, paths):
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
         shutil.copy2(paths[base], folder / f"{model}.fmu")
-        _write_csv(folder / f"{model}_in.csv", t, inputs)
-        _write_csv(folder / f"{model}_ref.csv", t, outputs)
+        write_columns(folder / f"{model}_in.csv", {"time": t, **inputs})
+        write_columns(folder / f"{model}_ref.csv", {"time": t, **outputs})
         (folder / f"{model}_ref.opt").write_text(
             f"StartTime, 0.0\nStopTime, {float(t[-1])!r}\nStepSize, {float(sc.h)!r}\nRelTol, 1e-06\n")
         (folder / "ReadMe.txt").write_text(

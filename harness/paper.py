@@ -7,13 +7,13 @@ model and gains read back from the controller FMU. Each experiment writes
 the numbers and ``report.md`` sets each claim of the paper beside ours.
 """
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from .analysis import (closed_loop_stable, loops, margins, nyquist_curve, read_design,
                        sensitivities)
+from .files import write_columns, write_json
 from .metrics import load_metrics, step_metrics
 from .plots import length_scale, plt
 from .scenario import Scenario, fmu_paths, simulate
@@ -30,12 +30,6 @@ MODEL = {"a21": 5477.53, "b2": 3.19}
 def _sim(ctx, mode="multiscale", q_int=1e12, amplitude=1e-3, duration=1.0, **kw):
     return simulate(Scenario(mode=mode, q_int=q_int, amplitude=amplitude, duration=duration,
                              flavour=ctx["flavour"], **kw), ctx["fmus"])
-
-
-def _csv(path, columns):
-    names = list(columns)
-    np.savetxt(path, np.column_stack([np.asarray(columns[n], float) for n in names]),
-               delimiter=",", header=",".join(names), comments="", fmt="%.12g")
 
 
 def _finish(fig, path):
@@ -74,7 +68,7 @@ def fig2(ctx, labels=("lq_1e8", "lq_1e14", "lq_1e12", "multiscale"), name="fig2"
     for label, res in runs.items():
         cols[f"{label}.x_pos_m"] = res["plant.x_pos"]
         cols[f"{label}.u_N"] = res["plant.u"]
-    _csv(ctx["out"] / f"{name}.csv", cols)
+    write_columns(ctx["out"] / f"{name}.csv", cols)
     fig, (ax, axu) = plt.subplots(2, 1, figsize=(8, 7), sharex=True,
                                   gridspec_kw={"height_ratios": [3, 1.4]})
     for label, res in runs.items():
@@ -109,7 +103,7 @@ def fig3(ctx):
     for k, a in amps.items():
         cols[f"{k}.normalized"] = clean[k]["plant.x_pos"] / a
         cols[f"{k}.normalized_with_noise"] = noisy[k]["plant.x_pos"] / a
-    _csv(ctx["out"] / "fig3.csv", cols)
+    write_columns(ctx["out"] / "fig3.csv", cols)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
     for ax, runs, sub in ((axes[0], clean, "noise-free"),
                           (axes[1], noisy, "with 18 nm p-p position noise")):
@@ -152,7 +146,7 @@ def fig4(ctx):
             outside = np.flatnonzero(gap > tol)
             conv[label] = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < len(t) else 0.0
         metrics[label] = _step(res, 1e-3, y0=FIG4_X0[0])
-    _csv(ctx["out"] / "fig4.csv", cols)
+    write_columns(ctx["out"] / "fig4.csv", cols)
     fig, axes = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
     colors = {"nominal": "0.3", "+20%": "tab:blue", "-20%": "tab:orange"}
     for label, res in runs.items():
@@ -212,7 +206,7 @@ def fig5(ctx):
     ax.grid(True, alpha=0.3)
     _finish(fig, ctx["out"] / "fig5.png")
     n = max(len(v) for v in cols.values())
-    _csv(ctx["out"] / "fig5.csv", {k: np.pad(v, (0, n - len(v)), constant_values=np.nan)
+    write_columns(ctx["out"] / "fig5.csv", {k: np.pad(v, (0, n - len(v)), constant_values=np.nan)
                                    for k, v in cols.items()})
     return out
 
@@ -222,7 +216,7 @@ def fig6(ctx):
     f = np.logspace(-1, np.log10(2500), 3000)
     s = sensitivities(ctx["design"], f)
     db = {k: 20 * np.log10(np.abs(v)) for k, v in s.items()}
-    _csv(ctx["out"] / "fig6.csv", {"f_hz": f, **{f"{k}_db": v for k, v in db.items()}})
+    write_columns(ctx["out"] / "fig6.csv", {"f_hz": f, **{f"{k}_db": v for k, v in db.items()}})
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     a.semilogx(f, db["Td_pos"], "-", label="d -> position (dB re 1 m/N)")
     a.semilogx(f, db["Td_vel"], "--", label="d -> second state (dB re 1 (m/s)/N)")
@@ -267,7 +261,7 @@ def load(ctx, labels=("multiscale", "lq_1e8", "lq_1e12"), name="load", title=Non
         cols[f"{label}.deviation_m"] = dev
         out[label] = load_metrics(t, res["plant.x_pos"], 1e-3, 0.05)
         ax.plot(t * 1e3, dev * 1e6, linestyle=STYLE[label], lw=1.5, label=NAME[label])
-    _csv(ctx["out"] / f"{name}.csv", cols)
+    write_columns(ctx["out"] / f"{name}.csv", cols)
     ax.set_xlabel("time (ms)")
     ax.set_ylabel("x - r (µm)")
     ax.set_title(title or f"Load step {LOAD:g} N at 50 ms while holding 1 mm: the tracking/load "
@@ -283,7 +277,7 @@ def noise(ctx):
     """Standstill at 1 mm with 18 nm p-p position measurement noise: positioning jitter."""
     res = _sim(ctx, duration=1.0, noise_pos=NOISE_SIGMA, seed=11, **HOLD)
     t, x, n = res["time"], res["plant.x_pos"] - 1e-3, res["plant.n_pos"]
-    _csv(ctx["out"] / "noise.csv", {"time_s": t, "noise_m": n, "deviation_m": x})
+    write_columns(ctx["out"] / "noise.csv", {"time_s": t, "noise_m": n, "deviation_m": x})
     jitter_rms, noise_rms = float(np.std(x)), float(np.std(n))
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.plot(t * 1e3, n * 1e9, color="0.7", lw=0.6, label="measurement noise n_pos")
@@ -345,7 +339,7 @@ def robustness(ctx):
     axes[0, 0].legend(fontsize=6, loc="lower right")
     fig.suptitle("Robustness: plant a21 and b2 off by +-10 % from the controller's model (1-mm step)")
     _finish(fig, ctx["out"] / "robustness.png")
-    _csv(ctx["out"] / "robustness.csv", {"time_s": res["time"], **cols})
+    write_columns(ctx["out"] / "robustness.csv", {"time_s": res["time"], **cols})
     return out
 
 
@@ -378,18 +372,6 @@ def run_paper(fmu_dir, out, only=None, progress=print, flavour="python"):
         summary["margins"]["encirclements"] = summary["margins"]["encirclements_ccw"]
     if "fig6" in summary:
         summary["sensitivity"] = summary["fig6"]
-    (ctx["out"] / "summary.json").write_text(json.dumps(_clean(summary), indent=2) + "\n")
+    write_json(ctx["out"] / "summary.json", summary)
     write_report(ctx["out"], summary)
     return summary
-
-
-def _clean(value):
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value

@@ -131,10 +131,3 @@ def window_metrics(sc, result):
         lm = load_metrics(t[w], x[w], r[w][0], at)
         out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
     return out
-
-
-def write_csv(path, result):
-    """The result table as CSV: a header of column names, then one row per step."""
-    table = result.table
-    np.savetxt(path, np.column_stack([table[n] for n in table.dtype.names]), delimiter=",",
-               header=",".join(table.dtype.names), comments="", fmt="%.17g")
