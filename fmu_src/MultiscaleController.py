@@ -88,13 +88,17 @@ class MultiscaleController(TableSlave):
 
     def _step(self, t, h):
         self.check_step(t, h)
-        if self.law is None:
+        law = self.law
+        if law is None:
             raise RuntimeError("fmi2DoStep before initialization ended")
-        w = [self.r, self.y_pos, self.y_vel]
-        if not -INF < self.r + self.y_pos + self.y_vel < INF:
-            raise ValueError(f"inputs must be finite, got r = {self.r!r}, "
-                             f"y_pos = {self.y_pos!r}, y_vel = {self.y_vel!r}")
-        for _ in range(self.clock.due(t, h)):
-            self.law.sample(w)
-        self._outputs()
+        r, y_pos, y_vel = self.r, self.y_pos, self.y_vel
+        if not -INF < r + y_pos + y_vel < INF:
+            raise ValueError(f"inputs must be finite, got r = {r!r}, "
+                             f"y_pos = {y_pos!r}, y_vel = {y_vel!r}")
+        samples = self.clock.due(t, h)
+        if samples:
+            w = [r, y_pos, y_vel]
+            for _ in range(samples):
+                law.sample(w)
+            self._outputs()
         self.t_next = t + h

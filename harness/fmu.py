@@ -168,7 +168,7 @@ class Fmu:
         except KeyError:
             raise KeyError(f"{self.name}: no variable {name!r}") from None
 
-    def initialize(self, start_time, step_size=None, start_values=None):
+    def initialize(self, start_time, start_values=None):
         """Instantiate, set start values, enter and exit initialization mode.
 
         Raises :class:`FmuError` with the FMU's reason if a call fails (for

@@ -163,7 +163,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         # Initialize, then read the outputs at t0
         start_values = start_values or {}
         for f in fmus:
-            f.initialize(t0, h, start_values.get(f.name))
+            f.initialize(t0, start_values.get(f.name))
         for p in sequence:
             p.fmu.get_real_at(p.out_vrs, ctypes.addressof(p.out_flat), p.n_out)
 

@@ -121,6 +121,7 @@ class PlantStepper:
         self.n, self.r = self.B.shape
         self.x0 = as_matrix("x0", x0, (self.n, 1)).ravel()
         self._cache = {}
+        self._h = self._rows_h = None      # the latest step size and its rows
         self.reset()
 
     def reset(self):
@@ -138,6 +139,8 @@ class PlantStepper:
 
     def step(self, u, h):
         """Advance by ``h`` with the input vector ``u`` (length r, u + d) held."""
+        if h != self._h:
+            self._h, self._rows_h = h, self.rows(h)
         z = self.x + list(u)
-        self.x = [sum(map(mul, row, z)) for row in self.rows(h)]
+        self.x = [sum(map(mul, row, z)) for row in self._rows_h]
         return self.x
