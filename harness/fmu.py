@@ -26,7 +26,7 @@ __all__ = ["FmuError", "Fmu"]
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 # PYFUNCTYPE keeps the GIL during the call: a pythonfmu FMU takes it at once
-# anyway, and handing it over costs more than the rest of a set/get call.
+# anyway (measured: no faster than CFUNCTYPE, which releases it first).
 _SET = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
                          ctypes.c_void_p)
 _STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,

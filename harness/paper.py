@@ -301,7 +301,33 @@ def alternatives(ctx):
                  title="Sec. III remedies on the 1-mm step: modes 0, 1, 2 and 3")
     loads = load(ctx, labels, name="alternatives_load",
                  title=f"Sec. III remedies: load step {LOAD:g} N at 50 ms while holding 1 mm")
-    return {"step": steps, "load": loads}
+    return {"step": steps, "load": loads, "load_after_step": load_after_step(ctx, labels)}
+
+
+def load_after_step(ctx, labels, t_load=0.02):
+    """The load step 20 ms after the 1-mm setpoint step, while mode 2 is on its tracking gains."""
+    runs = {label: _sim(ctx, *{**LQ_LABELS, **MODE_OF}[label], duration=0.3,
+                        loads=[(t_load, LOAD)]) for label in labels}
+    t = runs[labels[0]]["time"]
+    # the load's effect: the difference from the same run without the load
+    free = {label: _sim(ctx, *{**LQ_LABELS, **MODE_OF}[label], duration=0.3) for label in labels}
+    out, cols = {}, {"time_s": t}
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for label in labels:
+        effect = runs[label]["plant.x_pos"] - free[label]["plant.x_pos"]
+        cols[f"{label}.load_effect_m"] = effect
+        out[label] = load_metrics(t, 1e-3 + effect, 1e-3, t_load)
+        ax.plot(t * 1e3, effect * 1e6, linestyle=STYLE[label], lw=1.5, label=NAME[label])
+    write_columns(ctx["out"] / "alternatives_load_after_step.csv", cols)
+    ax.axvline(t_load * 1e3, color="tab:red", lw=0.8, alpha=0.5)
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("effect of the load on the position (µm)")
+    ax.set_title(f"Sec. III remedies: load step {LOAD:g} N 20 ms after the 1-mm setpoint step\n"
+                 "(position with the load minus position without it)", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    _finish(fig, ctx["out"] / "alternatives_load_after_step.png")
+    return out
 
 
 def robustness(ctx):

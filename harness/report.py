@@ -132,6 +132,16 @@ def claims(s):
                                for k in st),
                      "both avoid most of the overshoot; reset matches multiscale here, switching "
                      "is slower (its tracking gains are the sluggish 1e8 design)"))
+        after = s["alternatives"].get("load_after_step")
+        if after:
+            rows.append(("Sec. III", "a load during the transient (20 ms after the step): the "
+                         "remedies against multiscale", "not in the paper",
+                         "; ".join(f"{k}: peak {v['peak_deviation_m'] * 1e6:.1f} um, IAE "
+                                   f"{v['iae_m_s'] * 1e9:.0f} nm.s" for k, v in after.items()),
+                         "multiscale keeps the full load rejection during tracking; gain "
+                         "switching is on its weak tracking gains then"
+                         if after["switching"]["iae_m_s"] > 2 * after["multiscale"]["iae_m_s"]
+                         else "no clear difference"))
     if "robustness" in s:
         r = s["robustness"]
         ok = all(e["settled"] for mode in r.values() for e in mode.values())
@@ -148,7 +158,9 @@ FIGURES = (("fig2", "Fig. 2: 1-mm steps"), ("fig3", "Fig. 3: normalized steps"),
            ("fig4", "Fig. 4: initial-state mismatch"), ("fig5", "Fig. 5: Nyquist at point A"),
            ("fig6", "Fig. 6: sensitivities"), ("load", "Load step while holding"),
            ("noise", "Jitter at standstill"), ("alternatives_step", "Sec. III remedies, step"),
-           ("alternatives_load", "Sec. III remedies, load"), ("robustness", "Model mismatch"))
+           ("alternatives_load", "Sec. III remedies, load"),
+           ("alternatives_load_after_step", "Sec. III remedies, load during the transient"),
+           ("robustness", "Model mismatch"))
 
 
 def write_report(out, summary):

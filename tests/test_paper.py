@@ -26,7 +26,7 @@ def paper(fmu_dir, tmp_path_factory):
 def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
     out, _ = paper
     for name in ("fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise", "alternatives_step",
-                 "alternatives_load", "robustness"):
+                 "alternatives_load", "alternatives_load_after_step", "robustness"):
         assert (out / f"{name}.png").stat().st_size > 20000, name
         assert (out / f"{name}.csv").stat().st_size > 1000, name
         assert f"]({name}.png)" in (out / "report.md").read_text()
@@ -141,6 +141,10 @@ def test_sec3_remedies(paper):
     assert st["lq_1e12"]["overshoot_pct"] > 30.0
     for mode in ("switching", "reset"):
         assert ld[mode]["iae_m_s"] == pytest.approx(ld["lq_1e12"]["iae_m_s"], rel=1e-3)
+    # a load during the transient: mode 2 is still on its weak tracking gains
+    after = paper[1]["alternatives"]["load_after_step"]
+    assert after["multiscale"]["iae_m_s"] == pytest.approx(after["lq_1e12"]["iae_m_s"], rel=1e-6)
+    assert after["switching"]["peak_deviation_m"] > 2 * after["multiscale"]["peak_deviation_m"]
 
 
 def test_robustness_to_a_10_percent_model_error(paper):
