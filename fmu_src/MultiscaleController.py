@@ -29,6 +29,7 @@ class MultiscaleController(TableSlave):
         Var("xm_vel", "Real", "output", "discrete", "m/s", "Reference-model second state after the latest sample"),
         Var("xi", "Real", "output", "discrete", "m.s", "Integral state after the latest sample (forward Euler)"),
         Var("mode", "Integer", "parameter", "fixed", None, "Control law: 0 conventional optimal PI (eq. 6), 1 multiscale model following (eq. 7-12), 2 gain switching with a ramp (Sec. III), 3 integral reset until the setpoint is reached (Sec. III)"),
+        Var("design", "Integer", "parameter", "fixed", None, "Gain design: 0 continuous LQ as in the paper (default), 1 discrete LQ of the model sampled at Ts"),
         Var("q_pos", "Real", "parameter", "fixed", "1/m2", "LQ weight on the position error"),
         Var("q_vel", "Real", "parameter", "fixed", "s2/m2", "LQ weight on the second-state error"),
         Var("q_int", "Real", "parameter", "fixed", "1/(m2.s2)", "LQ weight on the position integral"),

@@ -14,18 +14,27 @@ CP = np.array([[1.0, 0.0]])
 TS = 2e-4
 
 
-def gains(q_int=1e12, q_pos=2e6, q_vel=1e3, r_u=1.0, A=A, B=B):
-    At = np.block([[A, np.zeros((2, 1))], [CP, np.zeros((1, 1))]])
-    Bt = np.vstack([B, np.zeros((1, 1))])
-    K, _, _ = ct.lqr(At, Bt, np.diag([q_pos, q_vel, q_int]), np.array([[r_u]]))
+def gains(q_int=1e12, q_pos=2e6, q_vel=1e3, r_u=1.0, A=A, B=B, discrete_Ts=None):
+    """(K_C, K_I, N_x, N_u): python-control's LQ gains (``dlqr`` of the sampled system if asked)."""
+    Q, R = np.diag([q_pos, q_vel, q_int]), np.array([[r_u]])
+    if discrete_Ts is None:
+        At = np.block([[A, np.zeros((2, 1))], [CP, np.zeros((1, 1))]])
+        Bt = np.vstack([B, np.zeros((1, 1))])
+        K, _, _ = ct.lqr(At, Bt, Q, R)
+    else:
+        d = ct.c2d(ct.ss(A, B, np.eye(2), 0), discrete_Ts, "zoh")
+        Atd = np.block([[d.A, np.zeros((2, 1))], [discrete_Ts * CP, np.eye(1)]])
+        Btd = np.vstack([d.B, np.zeros((1, 1))])
+        K, _, _ = ct.dlqr(Atd, Btd, Q * discrete_Ts, R * discrete_Ts)
     N = np.linalg.solve(np.block([[A, B], [CP, np.zeros((1, 1))]]), np.array([[0.0], [0.0], [1.0]]))
     Nx, Nu = N[:2], N[2:]
     return K[:, :2], K[:, 2:], Nx, Nu
 
 
-def closed_loop(mode, order="gauss-seidel", q_int=1e12, Ts=TS, A_plant=A, B_plant=B):
+def closed_loop(mode, order="gauss-seidel", q_int=1e12, Ts=TS, A_plant=A, B_plant=B,
+                discrete=False):
     """(Phi, Gamma) of z[k+1] = Phi z[k] + Gamma r for z = [x_p, x_m, xi] (+ [u_prev] in Jacobi)."""
-    KC, KI, Nx, Nu = gains(q_int)
+    KC, KI, Nx, Nu = gains(q_int, discrete_Ts=Ts if discrete else None)
     F = Nu + KC @ Nx
     Ad, Bd = (np.asarray(m) for m in (lambda d: (d.A, d.B))(ct.c2d(ct.ss(A, B, np.eye(2), 0), Ts, "zoh")))
     Adp, Bdp = (np.asarray(m) for m in (lambda d: (d.A, d.B))(ct.c2d(ct.ss(A_plant, B_plant, np.eye(2), 0), Ts, "zoh")))

@@ -229,3 +229,36 @@ def test_every_mode_rejects_a_load_with_the_main_gains(mode):
 def test_switching_parameters_are_checked(params, match):
     with pytest.raises(DesignError, match=match):
         build_controller(params)
+
+
+def test_discrete_design_matches_python_control_dlqr():
+    from maglev_core import dlqr_pi
+    KC, KI, _, _ = oracle.gains(1e12, discrete_Ts=TS)
+    d = dlqr_pi(A, B, CP, Q, [[1.0]], TS)
+    assert rel_err(d.K_C, KC) < 1e-9 and rel_err(d.K_I, KI) < 1e-9
+    assert np.abs(d.poles).max() < 1.0
+    # close to the continuous design at 5 kHz, not equal
+    c = lqr_pi(A, B, CP, Q, [[1.0]])
+    assert 1e-3 < rel_err(d.K, c.K) < 0.1
+
+
+def test_discrete_design_is_used_only_when_asked():
+    _, cont = build_controller({})
+    _, disc = build_controller({"design": 1})
+    KC, KI, _, _ = oracle.gains(1e12)
+    assert rel_err(cont.K_C, KC) < 1e-9
+    assert rel_err(disc.K_C, KC) > 1e-3
+    with pytest.raises(DesignError, match="design: must be 0"):
+        build_controller({"design": 2})
+
+
+def test_discrete_design_closed_loop_matches_the_oracle():
+    law, _ = build_controller({"design": 1, "mode": CONVENTIONAL})
+    plant = build_plant({})
+    xs = []
+    for _ in range(1000):
+        xs.append(plant.x[0])
+        law.sample([1e-3] + list(plant.x))
+        plant.step(law.u, TS)
+    ref = oracle.simulate("conventional", 1e-3, 1000, discrete=True)
+    assert rel_err(xs, ref[:, 0]) < 1e-9

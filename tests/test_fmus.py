@@ -316,3 +316,16 @@ def test_each_instance_gets_its_own_messages(fmu_dir):
     finally:
         for f in (c1, c2, p):
             f.close()
+
+
+def test_discrete_design_option_through_the_fmu(fmu_dir):
+    """design = 1: the FMU's gains are python-control's dlqr gains, and its loop the oracle's."""
+    res = simulate(Scenario(mode="conventional", duration=0.2, controller={"design": 1}), fmu_dir)
+    ref = oracle.simulate("conventional", 1e-3, len(res.table), discrete=True)
+    assert rel_err(res["plant.x_pos"], ref[:, 0]) < 1e-9
+    f = Fmu(fmu_dir / "MultiscaleController.fmu", "d", {"design": 1})
+    f.initialize(0.0)
+    k = f.get(["K_pos", "K_vel", "K_int"])
+    f.close()
+    KC, KI, _, _ = oracle.gains(1e12, discrete_Ts=2e-4)
+    assert rel_err(k, np.hstack([KC, KI])[0]) < 1e-9

@@ -84,6 +84,7 @@ def test_native_equals_python_flavour(fmu_dir, case):
     ({"Ts": 0.0}, "Ts: the sample period must be > 0"),
     ({"mode": 5}, r"mode: must be one of \[0, 1, 2, 3\], got 5"),
     ({"reset_band": 1.5}, "reset_band: must lie in"),
+    ({"design": 1}, "design: this native FMU was designed at build time with the continuous"),
 ])
 def test_native_refuses_what_it_cannot_do_with_fmi2error(fmu_dir, params, match):
     f = Fmu(fmu_dir / "MultiscaleControllerNative.fmu", "cn", params)

@@ -5,7 +5,7 @@ Modules: :mod:`plant` (model, ZOH), :mod:`design` (augmented LQ, feedforward),
 scalars), :mod:`errors`.
 """
 
-from .design import PIDesign, augment, feedforward, lqr_pi
+from .design import PIDesign, augment, dlqr_pi, feedforward, lqr_pi
 from .errors import DesignError, DimensionError
 from .law import (CONVENTIONAL, GAIN_SWITCHING, INTEGRAL_RESET, MODES, MULTISCALE,
                   GainSwitchingLaw, IntegralResetLaw, SampleClock, SampledLaw, law_matrices)

@@ -24,7 +24,7 @@ from scipy.linalg import solve_continuous_are
 from .errors import DesignError, DimensionError
 from .plant import as_matrix, check_plant
 
-__all__ = ["PIDesign", "augment", "lqr_pi", "feedforward"]
+__all__ = ["PIDesign", "augment", "lqr_pi", "dlqr_pi", "feedforward"]
 
 #: Relative tolerance of the rank, definiteness and stability checks.
 RTOL = 1e-10
@@ -93,13 +93,13 @@ def _check_weights(Q, R, nq, r):
     return Q, R
 
 
-def _uncontrollable_modes(A, B):
-    """Eigenvalues of ``A`` with Re >= 0 that fail the PBH rank test with ``B``."""
+def _uncontrollable_modes(A, B, discrete=False):
+    """Unstable eigenvalues of ``A`` (Re >= 0, or |z| >= 1) that fail the PBH test with ``B``."""
     n = A.shape[0]
     scale = max(1.0, np.abs(A).max(), np.abs(B).max())
     bad = []
     for lam in np.linalg.eigvals(A):
-        if lam.real < -RTOL * scale:
+        if (abs(lam) < 1.0 - RTOL) if discrete else (lam.real < -RTOL * scale):
             continue
         s = np.linalg.svd(np.hstack([lam * np.eye(n) - A, B]), compute_uv=False)
         if s[-1] <= 1e-9 * s[0]:
@@ -192,4 +192,57 @@ def lqr_pi(A, B, Cp, Q, R):
     poles = np.linalg.eigvals(At - Bt @ K)
     if not np.all(np.isfinite(K)) or poles.real.max() >= 0.0:
         raise DesignError(f"Riccati equation: closed loop not stable (poles {poles})")
+    return PIDesign(K_C=K[:, :n], K_I=K[:, n:], P=P, N_x=N_x, N_u=N_u, poles=poles)
+
+
+def dlqr_pi(A, B, Cp, Q, R, Ts):
+    """Discrete optimal PI gains for the plant sampled at ``Ts`` (an option; the paper's is :func:`lqr_pi`).
+
+    The augmented sampled system, with the exact ZOH ``(Ad, Bd)`` and the
+    forward-Euler integral of the sampled laws,
+
+    .. math::
+
+        \\tilde A_d = \\begin{bmatrix} A_d & 0 \\\\ T_s C' & I \\end{bmatrix}, \\qquad
+        \\tilde B_d = \\begin{bmatrix} B_d \\\\ 0 \\end{bmatrix}
+
+    with the cost ``sum (z' Q z + u' R u) Ts`` (the continuous cost's Riemann
+    sum), solved by the discrete algebraic Riccati equation:
+    ``K = (R Ts + B~d' P B~d)^-1 B~d' P A~d``. Same checks and result type as
+    :func:`lqr_pi`; ``poles`` are the closed-loop eigenvalues (inside the unit
+    circle).
+    """
+    from scipy.linalg import solve_discrete_are
+
+    from .plant import check_period, zoh
+
+    # Check the arguments, as for the continuous design
+    A, B = check_plant(A, B)
+    Ts = check_period("Ts", Ts)
+    At, Bt = augment(A, B, Cp)
+    n, r = B.shape
+    nq = At.shape[0]
+    p = nq - n
+    Q, R = _check_weights(Q, R, nq, r)
+    Cp = as_matrix("C'", Cp)
+    N_x, N_u = feedforward(A, B, Cp)
+
+    # The sampled augmented system
+    Ad, Bd = zoh(A, B, Ts)
+    Atd = np.block([[Ad, np.zeros((n, p))], [Ts * Cp, np.eye(p)]])
+    Btd = np.vstack([Bd, np.zeros((p, r))])
+    bad = _uncontrollable_modes(Atd, Btd, discrete=True)
+    if bad:
+        modes = ", ".join(f"{lam:.6g}" for lam in bad)
+        raise DesignError(f"(A~d, B~d): not stabilizable, uncontrollable mode(s) at {modes}")
+
+    # Compute: Riccati solution and gain
+    try:
+        P = solve_discrete_are(Atd, Btd, Q * Ts, R * Ts)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"discrete Riccati equation: no stabilizing solution ({exc})") from None
+    K = np.linalg.solve(R * Ts + Btd.T @ P @ Btd, Btd.T @ P @ Atd)
+    poles = np.linalg.eigvals(Atd - Btd @ K)
+    if not np.all(np.isfinite(K)) or np.abs(poles).max() >= 1.0:
+        raise DesignError(f"discrete Riccati equation: closed loop not stable (poles {poles})")
     return PIDesign(K_C=K[:, :n], K_I=K[:, n:], P=P, N_x=N_x, N_u=N_u, poles=poles)

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .design import lqr_pi
+from .design import dlqr_pi, lqr_pi
 from .errors import DesignError
 from .law import GAIN_SWITCHING, INTEGRAL_RESET, MODES, GainSwitchingLaw, IntegralResetLaw, SampledLaw
 from .plant import PlantStepper
@@ -29,8 +29,13 @@ C_INT = np.array([[1.0, 0.0]])
 #: and the band around the new setpoint that re-enables the integral (mode 3).
 SWITCHING_DEFAULTS = dict(q_int_track=1e8, switch_time=0.03, ramp_time=0.02, reset_band=0.02)
 
+#: ``design``: 0 the paper's continuous LQ design (default), 1 the discrete LQ
+#: design of the system sampled at Ts (:func:`design.dlqr_pi`), only when asked.
+CONTINUOUS, DISCRETE = 0, 1
+
 CONTROLLER_DEFAULTS = dict(MAGLEV, mode=1, q_pos=2e6, q_vel=1e3, q_int=1e12, r_u=1.0,
-                           Ts=2e-4, xm0_pos=0.0, xm0_vel=0.0, **SWITCHING_DEFAULTS)
+                           Ts=2e-4, xm0_pos=0.0, xm0_vel=0.0, design=CONTINUOUS,
+                           **SWITCHING_DEFAULTS)
 PLANT_DEFAULTS = dict(MAGLEV, x0_pos=0.0, x0_vel=0.0)
 
 
@@ -68,6 +73,9 @@ def build_controller(params):
     params = dict(CONTROLLER_DEFAULTS, **params)
     if params["mode"] not in MODES:
         raise DesignError(f"mode: must be one of {sorted(MODES)}, got {params['mode']!r}")
+    if params["design"] not in (CONTINUOUS, DISCRETE):
+        raise DesignError(f"design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
+                          f"got {params['design']!r}")
     _finite(params, ("q_pos", "q_vel", "q_int", "r_u", "Ts", "xm0_pos", "xm0_vel")
             + tuple(SWITCHING_DEFAULTS))
     for name in ("q_pos", "q_vel", "q_int", "q_int_track"):
@@ -87,12 +95,16 @@ def build_controller(params):
     # Design, naming the model parameters if it fails
     mode, Ts, xm0 = params["mode"], params["Ts"], [params["xm0_pos"], params["xm0_vel"]]
     weights = "q_int_track" if mode == GAIN_SWITCHING else "q_int"
+    if params["design"] == DISCRETE:
+        lq = lambda q_int: dlqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], q_int],  # noqa: E731
+                                   [[params["r_u"]]], Ts)
+    else:
+        lq = lambda q_int: lqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], q_int],  # noqa: E731
+                                  [[params["r_u"]]])
     try:
-        design = lqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], params["q_int"]],
-                        [[params["r_u"]]])
+        design = lq(params["q_int"])
         if mode == GAIN_SWITCHING:
-            track = lqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], params["q_int_track"]],
-                           [[params["r_u"]]])
+            track = lq(params["q_int_track"])
             law = GainSwitchingLaw(A, B, C_INT, design, track, Ts, xm0,
                                    params["switch_time"], params["ramp_time"])
         elif mode == INTEGRAL_RESET:

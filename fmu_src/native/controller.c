@@ -5,8 +5,8 @@
  *
  * Run-time parameters: mode, Ts (the reference model's ZOH is recomputed),
  * xm0_pos, xm0_vel, switch_time, ramp_time, reset_band. The design inputs
- * (q_pos, q_vel, q_int, r_u, q_int_track, a11 ... b2) are fixed at build time:
- * a different value is refused when initialization ends.
+ * (design, q_pos, q_vel, q_int, r_u, q_int_track, a11 ... b2) are fixed at
+ * build time: a different value is refused when initialization ends.
  *
  * In the state s = [xm_pos, xm_vel, xi] and the sample w = [r, y_pos, y_vel]:
  *   u[k] = Cu s[k] + Du w[k],  s[k+1] = As s[k] + Bs w[k]
@@ -44,6 +44,12 @@ int model_exit_initialization(State *s, char *why, size_t len)
     size_t k;
 
     /* Check: the mode, the run-time parameters, the build-time design inputs */
+    if (s->I[I_design] != 0) {
+        snprintf(why, len, "invalid parameter: design: this native FMU was designed at build time "
+                 "with the continuous LQ design (design = 0) and cannot re-design at run time "
+                 "(got %d): use the Python flavour for the discrete design", s->I[I_design]);
+        return 0;
+    }
     if (mode < 0 || mode > 3) {
         snprintf(why, len, "invalid parameter: mode: must be one of [0, 1, 2, 3], got %d", mode);
         return 0;
