@@ -396,9 +396,10 @@ def build(out_dir, native=False):
     if native:
         smoke_run(out_dir / "MultiscaleControllerNative.fmu", {"r": 1e-3})
         smoke_run(out_dir / "MaglevPlantNative.fmu", {"u": 1.0})
-    built.append(write_ssp(out_dir / "MultiscaleLoop.ssp",
-                           {"controller": out_dir / "MultiscaleController.fmu",
-                            "plant": out_dir / "MaglevPlant.fmu"}))
+    for suffix in ("", "Native") if native else ("",):
+        built.append(write_ssp(out_dir / f"MultiscaleLoop{suffix}.ssp",
+                               {"controller": out_dir / f"MultiscaleController{suffix}.fmu",
+                                "plant": out_dir / f"MaglevPlant{suffix}.fmu"}))
     return built
 
 

@@ -85,3 +85,12 @@ def test_cli_runs_an_ssp(fmu_dir, tmp_path):
     assert data.shape[0] == 1501
     header = (tmp_path / "result.csv").read_text().splitlines()[0].split(",")
     assert data[-1, header.index("plant.x_pos")] == pytest.approx(1e-3, rel=1e-6)
+
+
+def test_native_ssp_runs_in_libcosim_like_the_native_loop(fmu_dir):
+    pytest.importorskip("libcosimpy")
+    from harness.cosim import libcosim_ssp
+    lc = libcosim_ssp(fmu_dir / "MultiscaleLoopNative.ssp", n_steps=1500)
+    ours = simulate(Scenario(order="jacobi", duration=0.3, flavour="native"), fmu_dir)
+    for key in SIGNALS[:3]:
+        assert rel_err(lc[key], ours[key][1:1501]) < 1e-9, key
