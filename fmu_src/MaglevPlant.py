@@ -42,7 +42,7 @@ class MaglevPlant(TableSlave):
         super().__init__(**kwargs)
 
     def exit_initialization_mode(self):
-        self.guarded("invalid parameter", self._build)
+        self.initialized = self.guarded("invalid parameter", self._build)
 
     def _build(self):
         self.plant = build_plant(self.parameters())

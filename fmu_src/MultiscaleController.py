@@ -58,7 +58,7 @@ class MultiscaleController(TableSlave):
         super().__init__(**kwargs)
 
     def exit_initialization_mode(self):
-        self.guarded("invalid parameter", self._design)
+        self.initialized = self.guarded("invalid parameter", self._design)
 
     def _design(self):
         self.law, design = build_controller(self.parameters())

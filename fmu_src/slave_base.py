@@ -76,14 +76,17 @@ class TableSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self.failure = None
         self.t_next = None
+        self.initialized = False
         for var in self.VARIABLES:
             cls = Real if var.type == "Real" else Integer
             self.register_variable(cls(var.name, causality=_CAUSALITY[var.causality],
                                        variability=_VARIABILITY[var.variability],
                                        initial=_initial(var), description=var.description))
 
-        self._names = {vr: var.name for vr, var in self.vars.items()}
         self._reals = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
+        self._integers = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Integer)}
+        self._fixed = {vr for vr, var in self.vars.items()
+                       if var.causality == Fmi2Causality.parameter}
 
     # pythonfmu's get_real/set_real check the type of every variable and call a
     # lambda per value; these do the same by a look-up in a dict of names.
@@ -94,17 +97,30 @@ class TableSlave(Fmi2Slave):
             raise TypeError(f"valueReference {exc.args[0]} is not a Real variable") from None
 
     def set_real(self, vrs, values):
-        reals = self._reals
+        self._set(vrs, values, self._reals, "fmi2SetReal", "a Real")
+
+    def set_integer(self, vrs, values):
+        self._set(vrs, values, self._integers, "fmi2SetInteger", "an Integer")
+
+    def _set(self, vrs, values, names, function, kind):
+        """Set by value reference; refuse (an error, not a crash) a wrong type or a fixed parameter."""
         for vr, value in zip(vrs, values):
-            if vr not in reals:
-                raise TypeError(f"valueReference {vr} is not a Real variable")
-            setattr(self, reals[vr], value)
+            if vr not in names:
+                return self.refuse(f"{function}: {vr} is not the value reference of {kind}")
+            if self.initialized and vr in self._fixed:
+                return self.refuse(f"{function}: {names[vr]} is a fixed parameter, set only "
+                                   "before initialization ends")
+            setattr(self, names[vr], value)
+
+    def refuse(self, reason):
+        """Log ``reason`` as an error (the call returns fmi2Error); the instance stays usable."""
+        self.log(f"{self.instance_name}: {reason}", Fmi2Status.error)
 
     # FMU state: pythonfmu saves only the registered variables; an FMU's state
     # is all of it (the stepper, the protocol position, the failure), as JSON.
     def _get_fmu_state(self):
         return {"variables": {v.name: getattr(self, v.name) for v in self.VARIABLES},
-                "failure": self.failure, "t_next": self.t_next,
+                "failure": self.failure, "t_next": self.t_next, "initialized": self.initialized,
                 "internal": self.internal_state()}
 
     def _set_fmu_state(self, state):
@@ -112,6 +128,7 @@ class TableSlave(Fmi2Slave):
             for name, value in state["variables"].items():
                 setattr(self, name, value)
             self.failure, self.t_next = state["failure"], state["t_next"]
+            self.initialized = state["initialized"]
             self.restore_internal(state["internal"])
         except Exception as exc:  # an escaping exception would be fmi2Fatal
             self.fail(f"fmi2SetFMUstate: not a state of this FMU ({exc!r})")

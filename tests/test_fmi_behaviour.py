@@ -139,3 +139,20 @@ def test_controller_samples_only_at_its_instants_in_the_fmu(fmu_dir, flavour):
     # the command is held between samples
     u = fine["controller.u"][1:]
     assert np.all(u[0::4] == u[1::4]) and np.all(u[1::4] == u[2::4])
+
+
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_a_fixed_parameter_cannot_change_after_initialization(fmu_dir, flavour):
+    from harness.fmu import FmuError
+    c, p = pair(fmu_dir, 1, flavour)
+    try:
+        with pytest.raises(FmuError, match="a21 is a fixed parameter") as info:
+            p.set("a21", 1.0)
+        assert info.value.status == 3
+        with pytest.raises(FmuError, match="fixed parameter"):
+            c.set("mode", 0)
+        assert p.get(["a21"])[0] == 5477.53 and c.get(["mode"])[0] == 1
+        drive(c, p, 0, 10)                       # the instances carry on
+    finally:
+        c.close()
+        p.close()

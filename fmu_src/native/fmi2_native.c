@@ -181,8 +181,12 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     for (k = 0; k < n; ++k) {
         int slot = find(vr[k], 'R');
         if (slot < 0 || (in->st.initialized && VARS[vr[k]].parameter)) {
-            say(in, fmi2Error, "%s: fmi2SetReal: %u is %s", in->name, vr[k],
-                slot < 0 ? "not the value reference of a Real" : "a fixed parameter, set only before initialization ends");
+            if (slot < 0)
+                say(in, fmi2Error, "%s: fmi2SetReal: %u is not the value reference of a Real",
+                    in->name, vr[k]);
+            else
+                say(in, fmi2Error, "%s: fmi2SetReal: %s is a fixed parameter, set only before "
+                    "initialization ends", in->name, VARS[vr[k]].name);
             return fmi2Error;
         }
         in->st.R[slot] = v[k];
@@ -197,8 +201,12 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     for (k = 0; k < n; ++k) {
         int slot = find(vr[k], 'I');
         if (slot < 0 || (in->st.initialized && VARS[vr[k]].parameter)) {
-            say(in, fmi2Error, "%s: fmi2SetInteger: %u is %s", in->name, vr[k],
-                slot < 0 ? "not the value reference of an Integer" : "a fixed parameter, set only before initialization ends");
+            if (slot < 0)
+                say(in, fmi2Error, "%s: fmi2SetInteger: %u is not the value reference of an Integer",
+                    in->name, vr[k]);
+            else
+                say(in, fmi2Error, "%s: fmi2SetInteger: %s is a fixed parameter, set only before "
+                    "initialization ends", in->name, VARS[vr[k]].name);
             return fmi2Error;
         }
         in->st.I[slot] = v[k];
