@@ -94,7 +94,15 @@ class TableSlave(Fmi2Slave):
         try:
             return [getattr(self, self._reals[vr]) for vr in vrs]
         except KeyError as exc:
-            raise TypeError(f"valueReference {exc.args[0]} is not a Real variable") from None
+            self.refuse(f"fmi2GetReal: {exc.args[0]} is not the value reference of a Real")
+            return [0.0] * len(vrs)
+
+    def get_integer(self, vrs):
+        try:
+            return [int(getattr(self, self._integers[vr])) for vr in vrs]
+        except KeyError as exc:
+            self.refuse(f"fmi2GetInteger: {exc.args[0]} is not the value reference of an Integer")
+            return [0] * len(vrs)
 
     def set_real(self, vrs, values):
         self._set(vrs, values, self._reals, "fmi2SetReal", "a Real")

@@ -156,3 +156,21 @@ def test_a_fixed_parameter_cannot_change_after_initialization(fmu_dir, flavour):
     finally:
         c.close()
         p.close()
+
+
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_a_wrong_value_reference_is_an_error_not_a_crash(fmu_dir, flavour):
+    from fmpy.fmi1 import FMICallException
+    c, p = pair(fmu_dir, 1, flavour)
+    try:
+        mode_vr = c.vr("mode")                     # an Integer asked for as a Real
+        with pytest.raises(FMICallException) as info:
+            c._slave.getReal([mode_vr])
+        assert info.value.status == 3
+        with pytest.raises(FMICallException) as info:
+            c._slave.getInteger([c.vr("u")])
+        assert info.value.status == 3
+        drive(c, p, 0, 5)
+    finally:
+        c.close()
+        p.close()
