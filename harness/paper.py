@@ -15,7 +15,7 @@ from .analysis import (closed_loop_stable, loops, margins, nyquist_curve, read_d
                        sensitivities)
 from .files import write_columns, write_json
 from .metrics import load_metrics, step_metrics
-from .plots import length_scale, plt
+from .plots import plt
 from .scenario import Scenario, fmu_paths, simulate
 
 __all__ = ["run_paper", "EXPERIMENTS"]

@@ -11,11 +11,11 @@ value, so that ``y(t_k) = x(t_k) + n(t_k)`` for every k.
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 
 from . import signals as sig
 from .fmu import Fmu
 from .master import Connection, run
+from .metrics import load_metrics, step_metrics
 
 __all__ = ["H", "Scenario", "simulate", "fmu_paths", "LOOP"]
 
@@ -115,8 +115,6 @@ def simulate(sc, fmu_dir, progress=False):
 
 def window_metrics(sc, result):
     """Step metrics over [step_time, first load) and load metrics after each load."""
-    from .metrics import load_metrics, step_metrics
-
     t = result["time"]
     x = result["plant.x_pos"]
     u = result["plant.u"]

@@ -30,8 +30,8 @@ DRIVER = textwrap.dedent('''
             out.append(c.get(["u", "xm_pos", "xm_vel", "xi"]) + p.get(["x_pos", "x_vel"]))
         return out
 ''')
-exec(DRIVER)
-
+exec(DRIVER)                  # defines drive(), also sent to the fresh processes below
+drive = globals()["drive"]
 
 FLAVOURS = {"python": "", "native": "Native"}
 
