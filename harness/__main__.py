@@ -109,6 +109,9 @@ def cmd_paper(args):
     from .paper import run_paper
     from .report import claims
 
+    if args.flavour != "python":
+        raise ValueError("the paper's experiments re-design the controller (q_int = 1e8 and 1e14), "
+                         "which the native FMUs cannot do at run time: use --flavour python")
     print(f"reproducing the paper into {args.out}")
     summary = run_paper(args.fmus, args.out, only=args.only, flavour=args.flavour)
     for where, claim, paper, ours, verdict in claims(summary):
