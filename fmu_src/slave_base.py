@@ -87,6 +87,7 @@ class TableSlave(Fmi2Slave):
         self._integers = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Integer)}
         self._fixed = {vr for vr, var in self.vars.items()
                        if var.causality == Fmi2Causality.parameter}
+        self.check_shared_modules()
 
     # pythonfmu's get_real/set_real check the type of every variable and call a
     # lambda per value; these do the same by a look-up in a dict of names.
@@ -147,6 +148,30 @@ class TableSlave(Fmi2Slave):
 
     def restore_internal(self, state):
         raise NotImplementedError
+
+    def check_shared_modules(self):
+        """Warn if this process's maglev_core is another FMU's copy of a different version.
+
+        One interpreter per process: the first FMU to import ``maglev_core``
+        and ``slave_base`` serves every FMU loaded after it. Same version, no
+        harm; a different one is worth a warning.
+        """
+        import re
+        from pathlib import Path
+
+        import maglev_core
+
+        if not self.resources:
+            return
+        mine = Path(self.resources) / "maglev_core" / "__init__.py"
+        if Path(maglev_core.__file__).resolve() == mine.resolve() or not mine.is_file():
+            return
+        found = re.search(r'__version__ = "([^"]+)"', mine.read_text())
+        if found and found.group(1) != maglev_core.__version__:
+            self.log(f"{self.instance_name}: this process already runs maglev_core "
+                     f"{maglev_core.__version__} from {Path(maglev_core.__file__).parent} "
+                     f"(another FMU); this FMU ships {found.group(1)} and uses the loaded one",
+                     Fmi2Status.warning)
 
     def parameters(self):
         """The current values of the parameters, by name."""

@@ -329,3 +329,26 @@ def test_discrete_design_option_through_the_fmu(fmu_dir):
     f.close()
     KC, KI, _, _ = oracle.gains(1e12, discrete_Ts=2e-4)
     assert rel_err(k, np.hstack([KC, KI])[0]) < 1e-9
+
+
+def test_a_different_core_version_in_the_same_process_is_warned_about(fmu_dir, tmp_path):
+    """One interpreter per process: the plant FMU gets the controller FMU's maglev_core."""
+    odd = tmp_path / "MaglevPlant.fmu"
+    with zipfile.ZipFile(fmu_dir / "MaglevPlant.fmu") as zin, zipfile.ZipFile(odd, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "resources/maglev_core/__init__.py":
+                data = data.replace(b'__version__ = "0.1.0"', b'__version__ = "9.9.9"')
+            zout.writestr(item, data)
+    script = textwrap.dedent("""
+        import sys
+        from harness.fmu import Fmu
+        c = Fmu(sys.argv[1], "c"); c.initialize(0.0)
+        p = Fmu(sys.argv[2], "p"); p.initialize(0.0)
+        print([m for s, _, m in p.messages if s == 1])
+        c.close(); p.close()
+    """)
+    proc = subprocess.run([sys.executable, "-c", script, str(fmu_dir / "MultiscaleController.fmu"),
+                           str(odd)], capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-1000:]
+    assert "this FMU ships 9.9.9 and uses the loaded one" in proc.stdout
