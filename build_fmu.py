@@ -20,6 +20,7 @@ Any problem ends the build with a non-zero exit and one line per problem.
 """
 
 import argparse
+import json
 import math
 import shutil
 import subprocess
@@ -145,14 +146,14 @@ def repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
 
 
 SMOKE = textwrap.dedent("""
-    import sys, math
+    import json, math, sys
     from fmpy import simulate_fmu
     try:
         import maglev_core
         sys.exit("the source tree is importable: the smoke run would prove nothing")
     except ImportError:
         pass
-    path, start = sys.argv[1], eval(sys.argv[2])
+    path, start = sys.argv[1], json.loads(sys.argv[2])
     res = simulate_fmu(path, stop_time=0.01, step_size=2e-4, output_interval=2e-4,
                        start_values=start)
     for name in res.dtype.names:
@@ -165,7 +166,7 @@ SMOKE = textwrap.dedent("""
 def smoke_run(fmu, start_values):
     """Run the FMU for 50 steps with fmpy in a fresh process outside the source tree."""
     with tempfile.TemporaryDirectory() as tmp:
-        proc = subprocess.run([sys.executable, "-I", "-c", SMOKE, str(fmu), repr(start_values)],
+        proc = subprocess.run([sys.executable, "-I", "-c", SMOKE, str(fmu), json.dumps(start_values)],
                               cwd=tmp, capture_output=True, text=True, timeout=300)
     if proc.returncode != 0:
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["no output"]

@@ -222,9 +222,8 @@ def _table(sequence, t0, h, rows):
             names.append(f"{p.fmu.name}.{var}")
             cols.append(p.IN[:rows, j])
         for j, var in enumerate(p.outputs):
-            if f"{p.fmu.name}.{var}" not in names:
-                names.append(f"{p.fmu.name}.{var}")
-                cols.append(p.OUT[:rows, j])
+            names.append(f"{p.fmu.name}.{var}")
+            cols.append(p.OUT[:rows, j])
     table = np.zeros(rows, dtype=[(n, "f8") for n in names])
     for n, c in zip(names, cols):
         table[n] = c

@@ -53,6 +53,7 @@ NAME = {"lq_1e8": "conventional LQ, q_int = 1e8", "lq_1e12": "conventional LQ, q
         "switching": "gain switching 1e8 -> 1e12 (mode 2)",
         "reset": "integral reset, q_int = 1e12 (mode 3)"}
 MODE_OF = {"switching": ("switching", 1e12), "reset": ("reset", 1e12)}
+RUNS = {**LQ_LABELS, **MODE_OF}          # label -> (mode, q_int)
 
 
 # -- experiments ---------------------------------------------------------------
@@ -61,7 +62,7 @@ def fig2(ctx, labels=("lq_1e8", "lq_1e14", "lq_1e12", "multiscale"), name="fig2"
     """1-mm steps: conventional LQ with three integral weights against multiscale."""
     runs = {}
     for label in labels:
-        mode, q = {**LQ_LABELS, **MODE_OF}[label]
+        mode, q = RUNS[label]
         runs[label] = _sim(ctx, mode, q, duration=1.0)
     t = runs[labels[0]]["time"]
     cols = {"time_s": t}
@@ -250,7 +251,7 @@ def load(ctx, labels=("multiscale", "lq_1e8", "lq_1e12"), name="load", title=Non
     """A 0.2-N load step at 50 ms while holding 1 mm (from rest there)."""
     runs = {}
     for label in labels:
-        mode, q = {**LQ_LABELS, **MODE_OF}[label]
+        mode, q = RUNS[label]
         runs[label] = _sim(ctx, mode, q, duration=1.0, loads=[(0.05, LOAD)],
                            plant=HOLD["plant"], controller=HOLD["controller"])
     t = runs[labels[0]]["time"]
@@ -306,11 +307,11 @@ def alternatives(ctx):
 
 def load_after_step(ctx, labels, t_load=0.02):
     """The load step 20 ms after the 1-mm setpoint step, while mode 2 is on its tracking gains."""
-    runs = {label: _sim(ctx, *{**LQ_LABELS, **MODE_OF}[label], duration=0.3,
+    runs = {label: _sim(ctx, *RUNS[label], duration=0.3,
                         loads=[(t_load, LOAD)]) for label in labels}
     t = runs[labels[0]]["time"]
     # the load's effect: the difference from the same run without the load
-    free = {label: _sim(ctx, *{**LQ_LABELS, **MODE_OF}[label], duration=0.3) for label in labels}
+    free = {label: _sim(ctx, *RUNS[label], duration=0.3) for label in labels}
     out, cols = {}, {"time_s": t}
     fig, ax = plt.subplots(figsize=(8, 5))
     for label in labels:
