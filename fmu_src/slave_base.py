@@ -1,8 +1,10 @@
-"""FMI plumbing shared by the two slaves: variable table, protocol checks, errors.
+"""The pythonfmu slaves, generic over a variable table (:class:`maglev_core.spec.Interface`).
 
-A slave declares its interface as a table of :class:`Var` rows; this module
-registers them with pythonfmu and keeps the units and descriptions that
-``build_fmu.py`` writes into the modelDescription (pythonfmu writes no units).
+:func:`controller_class` and :func:`plant_class` make the slave class of an
+interface: the paper's x-axis with the first version's scalar names
+(``MultiscaleController.py``, ``MaglevPlant.py``) or any spec with FMI 2.0
+structured names (the scripts ``build_fmu.py --spec`` writes). Variable values
+live in one list indexed by value reference, as in the native flavour.
 
 Error handling: pythonfmu turns any Python exception into fmi2Fatal and drops
 its text unless logging is on. The slaves therefore never let an exception
@@ -13,49 +15,45 @@ instance stays failed: every later ``do_step`` repeats the reason.
 """
 
 import math
-from collections import namedtuple
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu import Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 
-Var = namedtuple("Var", "name type causality variability unit description")
+from maglev_core import SampleClock
+from maglev_core.plant import NonFiniteState
+from maglev_core.parameters import build_controller, build_plant, num
 
-#: Units declared by the FMUs: name -> exponents of the SI base units.
-UNIT_DEFINITIONS = {
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m.s": {"m": 1, "s": 1},
-    "s": {"s": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "1/s": {"s": -1},
-    "1/s2": {"s": -2},
-    "m/(N.s)": {"kg": -1, "s": 1},
-    "N/m": {"kg": 1, "s": -2},
-    "N.s/m": {"kg": 1, "s": -1},
-    "N/(m.s)": {"kg": 1, "s": -3},
-    "m/(N.s2)": {"kg": -1},
-    "1/m2": {"m": -2},
-    "s2/m2": {"m": -2, "s": 2},
-    "1/(m2.s2)": {"m": -2, "s": -2},
-    "1/N2": {"kg": -2, "m": -2, "s": 4},
-}
+__all__ = ["controller_class", "plant_class", "hold_module_globals", "TableSlave", "DEFAULT_EXPERIMENT", "AUTHOR", "VERSION"]
+
+AUTHOR = "multiscale-fmu project"
+VERSION = "0.1.0"
+NAN = float("nan")
+INF = float("inf")
 
 _CAUSALITY = {c.name: c for c in Fmi2Causality}
 _VARIABILITY = {v.name: v for v in Fmi2Variability}
 
+_HELD = []
+
+
+def hold_module_globals(namespace):
+    """Keep one more reference to a slave script's globals; the script calls it at its top level.
+
+    pythonfmu 0.7's findClass, at every fmi2Instantiate, executes the script's
+    code once more in its module's globals and then releases a reference to
+    that dict which it does not own (a Py_DECREF of the borrowed
+    PyModule_GetDict). A script whose own functions keep no reference to its
+    globals (ours only configure a class) has its module dict freed at the
+    first instantiation ("module has no attribute ..."). Called from the
+    script's code, this runs at the import and at every re-execution, so it
+    balances each of those releases.
+    """
+    _HELD.append(namespace)
+
 #: Communication step size and stop time of the DefaultExperiment (5 kHz).
 DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=2e-4)
-
-
-def model_parameters(whose):
-    """The six Var rows of the 2x2 model (eq. 22), ``whose`` names the model in the text."""
-    rows = (("a11", "1/s", "A[1,1]"), ("a12", None, "A[1,2] (m/s per m/s)"),
-            ("a21", "1/s2", "A[2,1]"), ("a22", "1/s", "A[2,2]"),
-            ("b1", "m/(N.s)", "B[1]"), ("b2", "m/(N.s2)", "B[2]"))
-    return tuple(Var(name, "Real", "parameter", "fixed", unit, f"{whose} {entry}")
-                 for name, unit, entry in rows)
 
 
 def _initial(var):
@@ -67,59 +65,70 @@ def _initial(var):
 
 
 class TableSlave(Fmi2Slave):
-    """Base class of the slaves: registers ``VARIABLES`` and checks the protocol."""
+    """Base class of the slaves: registers ``INTERFACE``'s variables and checks the protocol."""
 
-    VARIABLES = ()
+    INTERFACE = None
     default_experiment = DEFAULT_EXPERIMENT
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        iface = self.INTERFACE
         self.failure = None
         self.t_next = None
         self.initialized = False
-        for var in self.VARIABLES:
+        self.values = [NAN if v.start is None else v.start for v in iface.variables]
+        for vr, var in enumerate(iface.variables):
             cls = Real if var.type == "Real" else Integer
             self.register_variable(cls(var.name, causality=_CAUSALITY[var.causality],
                                        variability=_VARIABILITY[var.variability],
-                                       initial=_initial(var), description=var.description))
-
-        self._reals = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
-        self._integers = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Integer)}
-        self._fixed = {vr for vr, var in self.vars.items()
-                       if var.causality == Fmi2Causality.parameter}
+                                       initial=_initial(var), description=var.description,
+                                       getter=lambda vr=vr: self.values[vr],
+                                       setter=lambda value, vr=vr: self.values.__setitem__(vr, value)))
+        variables = iface.variables
+        self._reals = {vr for vr, v in enumerate(variables) if v.type == "Real"}
+        self._integers = {vr for vr, v in enumerate(variables) if v.type == "Integer"}
+        self._fixed = {vr for vr, v in enumerate(variables) if v.causality == "parameter"}
+        self._computed = {vr for vr, v in enumerate(variables)
+                          if v.causality in ("output", "calculatedParameter")}
         self.check_shared_modules()
 
     # pythonfmu's get_real/set_real check the type of every variable and call a
-    # lambda per value; these do the same by a look-up in a dict of names.
+    # lambda per value; these index the value list.
     def get_real(self, vrs):
-        try:
-            return [getattr(self, self._reals[vr]) for vr in vrs]
-        except KeyError as exc:
-            self.refuse(f"fmi2GetReal: {exc.args[0]} is not the value reference of a Real")
+        if not self._reals.issuperset(vrs):
+            bad = next(vr for vr in vrs if vr not in self._reals)
+            self.refuse(f"fmi2GetReal: {bad} is not the value reference of a Real")
             return [0.0] * len(vrs)
+        values = self.values
+        return [values[vr] for vr in vrs]
 
     def get_integer(self, vrs):
-        try:
-            return [int(getattr(self, self._integers[vr])) for vr in vrs]
-        except KeyError as exc:
-            self.refuse(f"fmi2GetInteger: {exc.args[0]} is not the value reference of an Integer")
+        if not self._integers.issuperset(vrs):
+            bad = next(vr for vr in vrs if vr not in self._integers)
+            self.refuse(f"fmi2GetInteger: {bad} is not the value reference of an Integer")
             return [0] * len(vrs)
+        return [int(self.values[vr]) for vr in vrs]
 
     def set_real(self, vrs, values):
-        self._set(vrs, values, self._reals, "fmi2SetReal", "a Real")
+        self._set(vrs, values, self._reals, "fmi2SetReal", "a Real", float)
 
     def set_integer(self, vrs, values):
-        self._set(vrs, values, self._integers, "fmi2SetInteger", "an Integer")
+        self._set(vrs, values, self._integers, "fmi2SetInteger", "an Integer", int)
 
-    def _set(self, vrs, values, names, function, kind):
-        """Set by value reference; refuse (an error, not a crash) a wrong type or a fixed parameter."""
+    def _set(self, vrs, values, kind_vrs, function, kind, convert):
+        """Set by value reference; refuse (an error, not a crash) a wrong type, a computed
+        variable, or a fixed parameter after initialization."""
+        names = self.INTERFACE.variables
         for vr, value in zip(vrs, values):
-            if vr not in names:
+            if vr not in kind_vrs:
                 return self.refuse(f"{function}: {vr} is not the value reference of {kind}")
+            if vr in self._computed:
+                return self.refuse(f"{function}: {names[vr].name} is computed by the FMU "
+                                   f"({names[vr].causality}): it cannot be set")
             if self.initialized and vr in self._fixed:
-                return self.refuse(f"{function}: {names[vr]} is a fixed parameter, set only "
+                return self.refuse(f"{function}: {names[vr].name} is a fixed parameter, set only "
                                    "before initialization ends")
-            setattr(self, names[vr], value)
+            self.values[vr] = convert(value)
 
     def refuse(self, reason):
         """Log ``reason`` as an error (the call returns fmi2Error); the instance stays usable."""
@@ -128,14 +137,15 @@ class TableSlave(Fmi2Slave):
     # FMU state: pythonfmu saves only the registered variables; an FMU's state
     # is all of it (the stepper, the protocol position, the failure), as JSON.
     def _get_fmu_state(self):
-        return {"variables": {v.name: getattr(self, v.name) for v in self.VARIABLES},
-                "failure": self.failure, "t_next": self.t_next, "initialized": self.initialized,
-                "internal": self.internal_state()}
+        return {"values": list(self.values), "failure": self.failure, "t_next": self.t_next,
+                "initialized": self.initialized, "internal": self.internal_state()}
 
     def _set_fmu_state(self, state):
         try:
-            for name, value in state["variables"].items():
-                setattr(self, name, value)
+            values = state["values"]
+            if len(values) != len(self.values):
+                raise ValueError(f"{len(values)} values for {len(self.values)} variables")
+            self.values = list(values)
             self.failure, self.t_next = state["failure"], state["t_next"]
             self.initialized = state["initialized"]
             self.restore_internal(state["internal"])
@@ -173,10 +183,6 @@ class TableSlave(Fmi2Slave):
                      f"(another FMU); this FMU ships {found.group(1)} and uses the loaded one",
                      Fmi2Status.warning)
 
-    def parameters(self):
-        """The current values of the parameters, by name."""
-        return {v.name: getattr(self, v.name) for v in self.VARIABLES if v.causality == "parameter"}
-
     def fail(self, reason):
         """Log ``reason`` with status fmi2Error and keep the instance failed."""
         self.failure = str(reason)
@@ -189,6 +195,8 @@ class TableSlave(Fmi2Slave):
         """Reject a step after a failure, at a wrong communication point or with h <= 0."""
         if self.failure is not None:
             raise RuntimeError(f"instance is in the error state: {self.failure}")
+        if not -math.inf < t < math.inf:
+            raise ValueError(f"expected a finite currentCommunicationPoint, got {t!r}")
         if not 0.0 < h < math.inf:
             raise ValueError(f"expected communicationStepSize > 0, got {h!r}")
         if self.t_next is None:
@@ -208,11 +216,150 @@ class TableSlave(Fmi2Slave):
     def _step(self, t, h):
         raise NotImplementedError
 
-    def guarded(self, what, action):
-        """Run ``action()``; on any exception log '<what>: <reason>' as an error."""
+    def exit_initialization_mode(self):
         try:
-            action()
-            return True
+            self._initialize()
+            self.initialized = True
         except Exception as exc:  # an escaping exception would be fmi2Fatal
-            self.fail(f"{what}: {exc}")
-            return False
+            self.fail(f"invalid parameter: {exc}")
+            self.initialized = False
+
+    def _initialize(self):
+        raise NotImplementedError
+
+    def _inputs(self, vrs, names):
+        """Input values, refused unless every one is finite."""
+        values = self.values
+        out = [values[vr] for vr in vrs]
+        if not all(map(math.isfinite, out)):
+            bad = ", ".join(f"{names[vr].name} = {num(values[vr])}" for vr in vrs)
+            raise ValueError(f"inputs must be finite, got {bad}")
+        return out
+
+
+class ControllerSlave(TableSlave):
+    """The sampled control law of :mod:`maglev_core.law`: designs when initialization ends,
+    samples at its own instants ``t0 + j Ts`` inside ``do_step``."""
+
+    def __init__(self, **kwargs):
+        self.law = self.clock = None
+        super().__init__(**kwargs)
+        iface = self.INTERFACE
+        self._in = iface.vrs("r") + iface.vrs("y")       # w = [r; y]
+        self._out = iface.vrs("u") + iface.vrs("xm") + iface.vrs("xi")
+        self._calculated = [(vr, v.targets[0]) for vr, v in enumerate(iface.variables)
+                            if v.causality == "calculatedParameter"]
+
+    def _initialize(self):
+        self.law, design = build_controller(self.INTERFACE, self.values)
+        gains = {"K_C": design.K_C, "K_I": design.K_I, "N_x": design.N_x, "N_u": design.N_u}
+        for vr, (key, i, j) in self._calculated:
+            self.values[vr] = float(gains[key][i, j])
+        self.clock = SampleClock(self.t_next or 0.0, self.law.Ts)
+        self._outputs()
+
+    def internal_state(self):
+        if self.law is None:
+            return None
+        return {"law": self.law.get_state(), "clock": [self.clock.t0, self.clock.j]}
+
+    def restore_internal(self, state):
+        if state is None:
+            self.law = self.clock = None
+            return
+        self.law, _ = build_controller(self.INTERFACE, self.values)   # same parameters, same design
+        self.law.set_state(state["law"])
+        t0, j = state["clock"]
+        self.clock = SampleClock(t0, self.law.Ts)
+        self.clock.j, self.clock.t_next = j, t0 + j * self.law.Ts
+
+    def _outputs(self):
+        values, law = self.values, self.law
+        for vr, value in zip(self._out, law.u + law.s):
+            values[vr] = value
+
+    def _step(self, t, h):
+        self.check_step(t, h)
+        law = self.law
+        if law is None:
+            raise RuntimeError("fmi2DoStep before initialization ended")
+        w = self._inputs(self._in, self.INTERFACE.variables)
+        samples = self.clock.due(t, h)
+        if samples:
+            for _ in range(samples):
+                law.sample(w)
+            for vr, value in zip(self._out, law.u):
+                if not math.isfinite(value):
+                    raise ValueError(f"the command {self.INTERFACE.variables[vr].name} is not "
+                                     f"finite ({num(value)}): the inputs are too large for this design")
+            self._outputs()
+        self.t_next = t + h
+
+
+class PlantSlave(TableSlave):
+    """``x' = A x + B (u + d)``, ``y = x + n``, advanced by the exact ZOH of each communication
+    step (u + d held over the step): any step size gives the exact sampled trajectory."""
+
+    def __init__(self, **kwargs):
+        self.plant = None
+        super().__init__(**kwargs)
+        iface = self.INTERFACE
+        self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
+        self._y, self._x = iface.vrs("y"), iface.vrs("x")
+
+    def _initialize(self):
+        self.plant = build_plant(self.INTERFACE, self.values)
+        self._outputs(self.plant.x)
+
+    def internal_state(self):
+        return None if self.plant is None else {"x": list(self.plant.x)}
+
+    def restore_internal(self, state):
+        if state is None:
+            self.plant = None
+            return
+        self.plant = build_plant(self.INTERFACE, self.values)
+        self.plant.x = [float(v) for v in state["x"]]
+
+    def _outputs(self, x):
+        values = self.values
+        for vr_x, vr_y, vr_n, xj in zip(self._x, self._y, self._n, x):
+            values[vr_x] = xj
+            values[vr_y] = xj + values[vr_n]
+
+    def _step(self, t, h):
+        self.check_step(t, h)
+        if self.plant is None:
+            raise RuntimeError("fmi2DoStep before initialization ended")
+        names = self.INTERFACE.variables
+        u = self._inputs(self._u, names)
+        d = self._inputs(self._d, names)
+        self._inputs(self._n, names)
+        try:
+            x = self.plant.step([a + b for a, b in zip(u, d)], h)
+        except NonFiniteState as exc:
+            raise ValueError(f"the state {names[self._x[exc.index]].name} is not finite after the "
+                             f"step ({num(exc.value)}): the step of {h:g} s is too long for this "
+                             "plant, or its input too large") from None
+        self._outputs(x)
+        self.t_next = t + h
+
+
+def _slave_class(base, iface, description):
+    return type(iface.model_identifier, (base,), {
+        "INTERFACE": iface, "author": AUTHOR, "version": VERSION, "description": description,
+        "__module__": base.__module__, "__doc__": description})
+
+
+def controller_class(iface, description=None):
+    """The pythonfmu slave class of a controller interface (its name: the model identifier)."""
+    return _slave_class(ControllerSlave, iface, description or (
+        f"Reduced-order model-following optimal PI controller (Shakir & Kim) for "
+        f"{iface.spec.description}, sampled at Ts"))
+
+
+def plant_class(iface, description=None):
+    """The pythonfmu slave class of a plant interface."""
+    return _slave_class(PlantSlave, iface, description or (
+        f"{iface.spec.description}: x' = A x + B (u + d), y = x + n, exact ZOH per "
+        "communication step"))

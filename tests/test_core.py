@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import oracle
-from maglev_core import (CONVENTIONAL, MULTISCALE, DesignError, DimensionError, PlantStepper,
+from maglev_core import (CONTROLLER, PLANT, CONVENTIONAL, MULTISCALE, DesignError, DimensionError, PlantStepper,
                          SampleClock, SampledLaw, build_controller, build_plant, feedforward,
                          lqr_pi, zoh)
 
@@ -47,8 +47,8 @@ def test_zoh_matches_python_control(h):
 
 def loop(mode, r, n, order="gauss-seidel", h=TS, q_int=1e12, plant_params=None, **ctrl):
     """Core steppers in closed loop: returns x_p, xi rows for k = 0..n-1."""
-    law, _ = build_controller(dict(mode=mode, q_int=q_int, **ctrl))
-    plant = build_plant(plant_params or {})
+    law, _ = build_controller(CONTROLLER, dict(mode=mode, q_int=q_int, **ctrl))
+    plant = build_plant(PLANT, plant_params or {})
     clock = SampleClock(0.0, law.Ts)
     xs, xis, u_prev = [], [], [0.0]
     for k in range(n):
@@ -83,8 +83,8 @@ def test_nominal_multiscale_keeps_integral_at_zero():
     xs, xis = loop(MULTISCALE, 1e-3, n)
     _, xis_conv = loop(CONVENTIONAL, 1e-3, n)
     assert np.max(np.abs(xis)) < 1e-12 * np.max(np.abs(xis_conv))
-    law, _ = build_controller({"mode": MULTISCALE})
-    plant = build_plant({})
+    law, _ = build_controller(CONTROLLER, {"mode": MULTISCALE})
+    plant = build_plant(PLANT, {})
     for _ in range(n):
         law.sample([1e-3] + list(plant.x))
         plant.step(law.u, TS)
@@ -158,7 +158,7 @@ def test_no_setpoint_equilibrium_is_refused():
 ])
 def test_controller_parameters_are_checked_by_name(params, match):
     with pytest.raises(DesignError, match=match):
-        build_controller(params)
+        build_controller(CONTROLLER, params)
 
 
 def test_laws_have_the_documented_matrices():
@@ -175,8 +175,8 @@ def test_laws_have_the_documented_matrices():
 
 
 def _run_mode(mode, n=1500, load_at=None, **params):
-    law, design = build_controller(dict(mode=mode, **params))
-    plant = build_plant({})
+    law, design = build_controller(CONTROLLER, dict(mode=mode, **params))
+    plant = build_plant(PLANT, {})
     xs, us, xis = [], [], []
     for k in range(n):
         xs.append(plant.x[0])
@@ -222,13 +222,13 @@ def test_every_mode_rejects_a_load_with_the_main_gains(mode):
 
 
 @pytest.mark.parametrize("params, match", [
-    ({"mode": 2, "switch_time": -1.0}, "switch_time: must be >= 0"),
+    ({"mode": 2, "switch_time": -1.0}, r"switch_time: must lie in \[0, 1e\+06\] s, got -1"),
     ({"mode": 3, "reset_band": 1.5}, "reset_band: must lie in"),
     ({"mode": 2, "q_int_track": -1.0}, "q_int_track: an LQ state weight"),
 ])
 def test_switching_parameters_are_checked(params, match):
     with pytest.raises(DesignError, match=match):
-        build_controller(params)
+        build_controller(CONTROLLER, params)
 
 
 def test_discrete_design_matches_python_control_dlqr():
@@ -243,18 +243,18 @@ def test_discrete_design_matches_python_control_dlqr():
 
 
 def test_discrete_design_is_used_only_when_asked():
-    _, cont = build_controller({})
-    _, disc = build_controller({"design": 1})
+    _, cont = build_controller(CONTROLLER, {})
+    _, disc = build_controller(CONTROLLER, {"design": 1})
     KC, KI, _, _ = oracle.gains(1e12)
     assert rel_err(cont.K_C, KC) < 1e-9
     assert rel_err(disc.K_C, KC) > 1e-3
     with pytest.raises(DesignError, match="design: must be 0"):
-        build_controller({"design": 2})
+        build_controller(CONTROLLER, {"design": 2})
 
 
 def test_discrete_design_closed_loop_matches_the_oracle():
-    law, _ = build_controller({"design": 1, "mode": CONVENTIONAL})
-    plant = build_plant({})
+    law, _ = build_controller(CONTROLLER, {"design": 1, "mode": CONVENTIONAL})
+    plant = build_plant(PLANT, {})
     xs = []
     for _ in range(1000):
         xs.append(plant.x[0])

@@ -29,6 +29,13 @@ __all__ = ["PIDesign", "augment", "lqr_pi", "dlqr_pi", "feedforward"]
 #: Relative tolerance of the rank, definiteness and stability checks.
 RTOL = 1e-10
 
+#: Stability margin a design must have: the slowest closed-loop pole decays at
+#: least MARGIN times as fast as the fastest one, ``max Re(s) <= -MARGIN max |s|``
+#: (discrete: ``1 - max |z| >= MARGIN``). A smaller margin is stability by
+#: rounding only, e.g. a zero integral weight: the integral pole then sits at
+#: about -1e-23 and there is no integral action.
+MARGIN = 1e-9
+
 
 @dataclass(frozen=True)
 class PIDesign:
@@ -93,18 +100,35 @@ def _check_weights(Q, R, nq, r):
     return Q, R
 
 
+def eig_text(lam):
+    """An eigenvalue in messages, as the native flavour prints it: ``%.6g`` or ``%.6g%+.6gj``."""
+    lam = complex(lam)
+    return f"{lam.real:.6g}" if lam.imag == 0 else f"{lam.real:.6g}{lam.imag:+.6g}j"
+
+
+def sorted_eigs(values):
+    """Eigenvalues sorted by real, then imaginary part (the order messages list them in)."""
+    return sorted((complex(v) for v in values), key=lambda z: (z.real, z.imag))
+
+
 def _uncontrollable_modes(A, B, discrete=False):
     """Unstable eigenvalues of ``A`` (Re >= 0, or |z| >= 1) that fail the PBH test with ``B``."""
     n = A.shape[0]
     scale = max(1.0, np.abs(A).max(), np.abs(B).max())
     bad = []
-    for lam in np.linalg.eigvals(A):
+    for lam in sorted_eigs(np.linalg.eigvals(A)):
         if (abs(lam) < 1.0 - RTOL) if discrete else (lam.real < -RTOL * scale):
             continue
         s = np.linalg.svd(np.hstack([lam * np.eye(n) - A, B]), compute_uv=False)
         if s[-1] <= 1e-9 * s[0]:
             bad.append(lam)
     return bad
+
+
+def _no_margin(detail):
+    return (f"closed loop without a stability margin ({detail}; the margin must be at least "
+            f"{MARGIN:g}): is a weight of an integral or a state zero? Without it the design "
+            "has no (integral) action on that mode")
 
 
 def feedforward(A, B, Cp):
@@ -178,7 +202,7 @@ def lqr_pi(A, B, Cp, Q, R):
     Q, R = _check_weights(Q, R, nq, r)
     bad = _uncontrollable_modes(At, Bt)
     if bad:
-        modes = ", ".join(f"{lam:.6g}" for lam in bad)
+        modes = ", ".join(eig_text(lam) for lam in bad)
         raise DesignError(f"(A~, B~): not stabilizable, uncontrollable mode(s) at {modes}")
     N_x, N_u = feedforward(A, B, Cp)
 
@@ -191,7 +215,12 @@ def lqr_pi(A, B, Cp, Q, R):
     K = np.linalg.solve(R, Bt.T @ P)
     poles = np.linalg.eigvals(At - Bt @ K)
     if not np.all(np.isfinite(K)) or poles.real.max() >= 0.0:
-        raise DesignError(f"Riccati equation: closed loop not stable (poles {poles})")
+        raise DesignError(f"Riccati equation: closed loop not stable (poles "
+                          f"{', '.join(eig_text(z) for z in sorted_eigs(poles))})")
+    slowest, fastest = poles.real.max(), np.abs(poles).max()
+    if slowest > -MARGIN * fastest:
+        raise DesignError(_no_margin(f"slowest pole decays at {-slowest:.6g} 1/s, the fastest "
+                                     f"at {fastest:.6g} 1/s"))
     return PIDesign(K_C=K[:, :n], K_I=K[:, n:], P=P, N_x=N_x, N_u=N_u, poles=poles)
 
 
@@ -233,7 +262,7 @@ def dlqr_pi(A, B, Cp, Q, R, Ts):
     Btd = np.vstack([Bd, np.zeros((p, r))])
     bad = _uncontrollable_modes(Atd, Btd, discrete=True)
     if bad:
-        modes = ", ".join(f"{lam:.6g}" for lam in bad)
+        modes = ", ".join(eig_text(lam) for lam in bad)
         raise DesignError(f"(A~d, B~d): not stabilizable, uncontrollable mode(s) at {modes}")
 
     # Compute: Riccati solution and gain
@@ -244,5 +273,8 @@ def dlqr_pi(A, B, Cp, Q, R, Ts):
     K = np.linalg.solve(R * Ts + Btd.T @ P @ Btd, Btd.T @ P @ Atd)
     poles = np.linalg.eigvals(Atd - Btd @ K)
     if not np.all(np.isfinite(K)) or np.abs(poles).max() >= 1.0:
-        raise DesignError(f"discrete Riccati equation: closed loop not stable (poles {poles})")
+        raise DesignError(f"discrete Riccati equation: closed loop not stable (poles "
+                          f"{', '.join(eig_text(z) for z in sorted_eigs(poles))})")
+    if 1.0 - np.abs(poles).max() < MARGIN:
+        raise DesignError(_no_margin(f"largest pole magnitude 1 - {1.0 - np.abs(poles).max():.6g}"))
     return PIDesign(K_C=K[:, :n], K_I=K[:, n:], P=P, N_x=N_x, N_u=N_u, poles=poles)

@@ -47,6 +47,7 @@ whose matrices are written out from the equations above in
 :func:`law_matrices`; the stepper evaluates them with plain floats.
 """
 
+import math
 from operator import mul
 
 import numpy as np
@@ -56,7 +57,10 @@ from .errors import DesignError
 from .plant import as_matrix, check_period, check_plant, zoh
 
 __all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES",
-           "law_matrices", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
+           "law_matrices", "sample_count", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
+
+#: Most samples one communication step may take (a bound on the work of one fmi2DoStep).
+MAX_SAMPLES = 1e6
 
 CONVENTIONAL = 0
 MULTISCALE = 1
@@ -192,6 +196,15 @@ class _SwitchingLaw(SampledLaw):
         return False
 
 
+def sample_count(duration, Ts):
+    """Whole samples in ``duration``: ``floor(duration / Ts + 0.5)`` (round half up).
+
+    The native flavour computes the same expression in IEEE doubles, so both
+    count the same samples (``round`` would round half to even).
+    """
+    return int(math.floor(duration / Ts + 0.5))
+
+
 class GainSwitchingLaw(_SwitchingLaw):
     """Mode 2: the tracking design's command after a setpoint change, ramped into the main one.
 
@@ -200,22 +213,25 @@ class GainSwitchingLaw(_SwitchingLaw):
     track : PIDesign
         The a-priori tracking design ``K_T``.
     switch_time, ramp_time : float
-        Seconds at the tracking gains after a change, then of the linear blend.
+        Seconds at the tracking gains after a change, then of the linear blend
+        (counted in samples with :func:`sample_count`, the ramp at least one).
+
+    With several inputs or integral channels the transfer keeps
+    ``K_I(lam) xi`` continuous in the least-squares sense: the new ``xi``
+    solves ``K_I(lam_new) xi_new = K_I(lam_old) xi_old`` (exactly when
+    ``K_I`` is square and invertible, as for p = r).
     """
 
     STATE = _SwitchingLaw.STATE + ("lam",)
 
     def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time):
         super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0)
-        if design.K_I.shape != (1, 1):
-            raise DesignError("mode 2: gain switching is implemented for one input and one "
-                              f"integral channel, got K_I of shape {design.K_I.shape}")
         _, _, Cu, Du = law_matrices(A, B, Cp, track, Ts, CONVENTIONAL)
         self._track_u = _rows(np.hstack([Cu, Du]))
-        self._ki_track = [float(track.K_I[0, 0])]
-        self._ki_main = [float(design.K_I[0, 0])]
-        self.k_switch = int(round(switch_time / self.Ts))
-        self.k_ramp = max(1, int(round(ramp_time / self.Ts)))
+        self._ki_track = np.array(track.K_I, dtype=float)
+        self._ki_main = np.array(design.K_I, dtype=float)
+        self.k_switch = sample_count(switch_time, self.Ts)
+        self.k_ramp = max(1, sample_count(ramp_time, self.Ts))
 
     def blend(self):
         """Weight ``lam`` of the main design at the current sample (1: main gains only)."""
@@ -225,12 +241,22 @@ class GainSwitchingLaw(_SwitchingLaw):
             return 0.0
         return (self.since - self.k_switch + 1) / self.k_ramp
 
+    def _bumpless(self, lam):
+        """Rescale ``xi`` so that the integral force ``K_I(lam) xi`` stays as it was."""
+        old = (1.0 - self.lam) * self._ki_track + self.lam * self._ki_main
+        new = (1.0 - lam) * self._ki_track + lam * self._ki_main
+        force = old @ np.array(self.s[self.n:])
+        if self.r == self.p == 1:
+            xi = [float(force[0]) / float(new[0, 0])]
+        else:
+            xi = np.linalg.lstsq(new, force, rcond=None)[0].tolist()
+        self.s[self.n:] = xi
+
     def sample(self, w):
         self._track_setpoint(w)
         lam = self.blend()
-        if lam != self.lam:             # bumpless: keep K_I(lam) xi continuous
-            ratio = [(self._ki(self.lam, i) / self._ki(lam, i)) for i in range(self.p)]
-            self.s[self.n:] = [x * q for x, q in zip(self.s[self.n:], ratio)]
+        if lam != self.lam:
+            self._bumpless(lam)
             self.lam = lam
         z = self.s + w
         out = [sum(map(mul, row, z)) for row in self._rows]
@@ -241,10 +267,6 @@ class GainSwitchingLaw(_SwitchingLaw):
         self.u = u
         self.s = out[self.r:]
         return self.u
-
-    def _ki(self, lam, i):
-        """Diagonal entry i of the blended integral gain (scalar-input designs)."""
-        return (1.0 - lam) * self._ki_track[i] + lam * self._ki_main[i]
 
     def reset(self):
         super().reset()
@@ -302,9 +324,16 @@ class SampleClock:
         self.t_next = self.t0
 
     def due(self, t, h):
-        """Number of samples to take in ``[t, t + h)``; advances the counter."""
+        """Number of samples to take in ``[t, t + h)``; advances the counter.
+
+        Raises ValueError if that is more than :data:`MAX_SAMPLES`.
+        """
         count = 0
         end = t + h - self.eps
+        if self.t_next < end and (end - self.t_next) / self.Ts > MAX_SAMPLES:
+            raise ValueError(f"a step of {h:g} s needs {math.ceil((end - self.t_next) / self.Ts):.0f} "
+                             f"samples at Ts = {self.Ts:g} s, more than the bound of {MAX_SAMPLES:g} "
+                             "per step: use shorter communication steps")
         while self.t_next < end:
             self.j += 1
             self.t_next = self.t0 + self.j * self.Ts

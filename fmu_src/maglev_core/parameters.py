@@ -1,128 +1,175 @@
-"""The maglev x-axis (paper eq. 22) as named scalar parameters.
+"""From an FMU's variable values to the core's objects, every check naming the variable.
 
-The FMUs expose the 2x2 model entry by entry (``a11`` ... ``b2``) and the
-diagonal LQ weights; this module turns such a dictionary into the core's
-objects and checks every scalar by its own name, so an error message names
-the parameter a user typed.
+:func:`build_controller` and :func:`build_plant` take an
+:class:`~maglev_core.spec.Interface` (the variable table) and the variables'
+values by value reference. The checks run in a fixed order, and the native C
+flavour (``native/design.c``) runs the same ones in the same order with the
+same messages:
+
+1. ``mode`` in 0..3, ``design`` in {0, 1};
+2. every Real parameter finite (by its name);
+3. ranges: ``Ts`` in [TS_MIN, TS_MAX], ``switch_time`` and ``ramp_time`` in
+   [0, MAX_TIME], ``reset_band`` in (0, 1);
+4. each diagonal entry of ``Q`` and ``Q_track`` >= 0, of ``R`` > 0 (by the
+   variable that sets it), and each of the three exactly symmetric;
+5. the design (:func:`design.lqr_pi` or :func:`design.dlqr_pi`), its message
+   prefixed with the variables of the model and the weights; mode 2 also the
+   tracking design from ``Q_track``.
 """
 
 import math
-
-import numpy as np
 
 from .design import dlqr_pi, lqr_pi
 from .errors import DesignError
 from .law import GAIN_SWITCHING, INTEGRAL_RESET, MODES, GainSwitchingLaw, IntegralResetLaw, SampledLaw
 from .plant import PlantStepper
+from .spec import Interface, builtin_spec
 
-__all__ = ["MAGLEV", "CONTROLLER_DEFAULTS", "PLANT_DEFAULTS", "model_matrices",
-           "build_controller", "build_plant"]
+__all__ = ["MAGLEV", "MAGLEV_SPEC", "CONTROLLER", "PLANT", "CONTROLLER_DEFAULTS", "PLANT_DEFAULTS",
+           "TS_MIN", "TS_MAX", "MAX_TIME", "build_controller", "build_plant", "num"]
 
-#: Identified x-axis model, eq. 22: x = [position (m), second state (m/s)], u in N.
-MAGLEV = {"a11": -5.69, "a12": 1.0, "a21": 5477.53, "a22": 0.0, "b1": 0.0, "b2": 3.19}
+#: Valid range of the sample period (s): below it a step of 1 s would need more than
+#: 1e9 samples; above it nothing is sampled in any realistic run.
+TS_MIN, TS_MAX = 1e-9, 1e3
+#: Upper bound of switch_time and ramp_time (s), so sample counts stay below 2^53.
+MAX_TIME = 1e6
 
-#: Integral action on the position only (C' = [1 0]).
-C_INT = np.array([[1.0, 0.0]])
-
-#: Modes 2 and 3 (Sec. III): the tracking design's integral weight, the time at the
-#: tracking gains after a setpoint change and the ramp to the main gains (mode 2),
-#: and the band around the new setpoint that re-enables the integral (mode 3).
-SWITCHING_DEFAULTS = dict(q_int_track=1e8, switch_time=0.03, ramp_time=0.02, reset_band=0.02)
+#: The paper's x-axis (eq. 22) and its FMUs with the first version's scalar names.
+MAGLEV_SPEC = builtin_spec("maglev_x")
+CONTROLLER = Interface.controller(MAGLEV_SPEC, structured=False)
+PLANT = Interface.plant(MAGLEV_SPEC, structured=False)
+MAGLEV = {name: CONTROLLER.variables[CONTROLLER.index[name]].start
+          for name in ("a11", "a12", "a21", "a22", "b1", "b2")}
+CONTROLLER_DEFAULTS = {v.name: v.start for v in CONTROLLER.variables if v.causality == "parameter"}
+PLANT_DEFAULTS = {v.name: v.start for v in PLANT.variables if v.causality == "parameter"}
 
 #: ``design``: 0 the paper's continuous LQ design (default), 1 the discrete LQ
 #: design of the system sampled at Ts (:func:`design.dlqr_pi`), only when asked.
 CONTINUOUS, DISCRETE = 0, 1
 
-CONTROLLER_DEFAULTS = dict(MAGLEV, mode=1, q_pos=2e6, q_vel=1e3, q_int=1e12, r_u=1.0,
-                           Ts=2e-4, xm0_pos=0.0, xm0_vel=0.0, design=CONTINUOUS,
-                           **SWITCHING_DEFAULTS)
-PLANT_DEFAULTS = dict(MAGLEV, x0_pos=0.0, x0_vel=0.0)
+
+def num(x):
+    """A number in messages: C's ``%.17g``, so both flavours print the same text."""
+    return f"{x:.17g}" if isinstance(x, float) else str(x)
 
 
-def _finite(params, names):
-    for name in names:
-        value = params[name]
-        if not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise DesignError(f"{name}: must be a finite number, got {value!r}")
+def _values(iface, params):
+    """Values by value reference from ``params`` (by name; the others at their start)."""
+    if isinstance(params, dict):
+        unknown = set(params) - set(iface.index)
+        if unknown:
+            raise DesignError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
+        values = iface.start_values()
+        for name, value in params.items():
+            values[iface.index[name]] = value
+        return values
+    return list(params)
 
 
-def model_matrices(params):
-    """``(A, B)`` from the entries ``a11, a12, a21, a22, b1, b2``."""
-    _finite(params, ("a11", "a12", "a21", "a22", "b1", "b2"))
-    A = np.array([[params["a11"], params["a12"]], [params["a21"], params["a22"]]], dtype=float)
-    B = np.array([[params["b1"]], [params["b2"]]], dtype=float)
-    return A, B
+def _check_finite(iface, values):
+    for vr, var in enumerate(iface.variables):
+        if var.causality == "parameter" and var.type == "Real":
+            value = values[vr]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise DesignError(f"{var.name}: must be a finite number, got {num(value)}")
 
 
-def build_controller(params):
-    """Design and return ``(SampledLaw, PIDesign)`` from the controller parameters.
+def _check_diagonals(iface, P):
+    """Diagonal weights, by the variable that sets each (a fixed entry is the spec's, checked there)."""
+    for key, strict in (("Q", False), ("R", True), ("Q_track", False)):
+        M = P[key]
+        for a in range(M.shape[0]):
+            name = iface.element_name(key, a, a)
+            if name is None:
+                continue
+            if strict and not M[a, a] > 0:
+                raise DesignError(f"{name}: the LQ input weight must be > 0, got {num(float(M[a, a]))}")
+            if not strict and not M[a, a] >= 0:
+                raise DesignError(f"{name}: an LQ state weight must be >= 0, got {num(float(M[a, a]))}")
+        for a in range(M.shape[0]):
+            for b in range(a + 1, M.shape[0]):
+                if M[a, b] != M[b, a]:
+                    upper = iface.element_name(key, a, b) or f"{key}[{a + 1},{b + 1}]"
+                    lower = iface.element_name(key, b, a) or f"{key}[{b + 1},{a + 1}]"
+                    raise DesignError(f"{upper}: {key} must be symmetric, but {upper} = "
+                                      f"{num(float(M[a, b]))} and {lower} = {num(float(M[b, a]))}")
 
-    ``params`` holds the keys of :data:`CONTROLLER_DEFAULTS`.
+
+def controller_problem(iface, params):
+    """Check the controller's parameters (steps 1-4 above); return the design problem (key -> value).
+
+    ``params``: values by value reference (a list) or by name (a dict; the
+    others keep their start values).
+    """
+    values = _values(iface, params)
+    P = iface.assemble(values)
+    if P["mode"] not in MODES:
+        raise DesignError(f"mode: must be one of {sorted(MODES)}, got {num(P['mode'])}")
+    if P["design"] not in (CONTINUOUS, DISCRETE):
+        raise DesignError(f"design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
+                          f"got {num(P['design'])}")
+    _check_finite(iface, values)
+    Ts = P["Ts"]
+    if not Ts > 0:
+        raise DesignError(f"Ts: the sample period must be > 0, got {num(float(Ts))}")
+    if not TS_MIN <= Ts <= TS_MAX:
+        raise DesignError(f"Ts: must lie in [{TS_MIN:g}, {TS_MAX:g}] s, got {num(float(Ts))}")
+    for name in ("switch_time", "ramp_time"):
+        if not 0 <= P[name] <= MAX_TIME:
+            raise DesignError(f"{name}: must lie in [0, {MAX_TIME:g}] s, got {num(float(P[name]))}")
+    if not 0.0 < P["reset_band"] < 1.0:
+        raise DesignError(f"reset_band: must lie in (0, 1), got {num(float(P['reset_band']))}")
+    _check_diagonals(iface, P)
+    return P
+
+
+def _context(iface, weights):
+    model = ", ".join(label for label in (iface.labels["A"], iface.labels["B"],
+                                          iface.labels["Cp"] if iface.structured else "") if label)
+    return f"model ({model}) and weights ({iface.labels[weights]}, {iface.labels['R']})"
+
+
+def design_of(iface, P, weights="Q"):
+    """The LQ-PI design of the problem ``P`` with the weights ``P[weights]``; errors name the variables."""
+    try:
+        if P["design"] == DISCRETE:
+            return dlqr_pi(P["A"], P["B"], P["Cp"], P[weights], P["R"], P["Ts"])
+        return lqr_pi(P["A"], P["B"], P["Cp"], P[weights], P["R"])
+    except DesignError as exc:
+        raise DesignError(f"{_context(iface, weights)}: {exc}") from None
+
+
+def build_controller(iface, params):
+    """Check, design and return ``(law, design)`` for a controller interface.
+
+    Returns
+    -------
+    law : SampledLaw, GainSwitchingLaw or IntegralResetLaw
+    design : PIDesign
+        The main design (from ``Q``).
 
     Raises
     ------
     DesignError
-        Naming the parameter: r_u <= 0, a negative weight or time, Ts <= 0,
-        reset_band outside (0, 1), a non-finite entry, an unknown mode, or a
-        model (a11..b2) that cannot be stabilized with integral action.
+        Naming the variable, or the variables of the model and weights for a
+        design that fails.
     """
-    # Check the scalars, each by its name
-    unknown = set(params) - set(CONTROLLER_DEFAULTS)
-    if unknown:
-        raise DesignError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
-    params = dict(CONTROLLER_DEFAULTS, **params)
-    if params["mode"] not in MODES:
-        raise DesignError(f"mode: must be one of {sorted(MODES)}, got {params['mode']!r}")
-    if params["design"] not in (CONTINUOUS, DISCRETE):
-        raise DesignError(f"design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
-                          f"got {params['design']!r}")
-    _finite(params, ("q_pos", "q_vel", "q_int", "r_u", "Ts", "xm0_pos", "xm0_vel")
-            + tuple(SWITCHING_DEFAULTS))
-    for name in ("q_pos", "q_vel", "q_int", "q_int_track"):
-        if params[name] < 0:
-            raise DesignError(f"{name}: an LQ state weight must be >= 0, got {params[name]!r}")
-    for name in ("switch_time", "ramp_time"):
-        if params[name] < 0:
-            raise DesignError(f"{name}: must be >= 0 s, got {params[name]!r}")
-    if not 0.0 < params["reset_band"] < 1.0:
-        raise DesignError(f"reset_band: must lie in (0, 1), got {params['reset_band']!r}")
-    if params["r_u"] <= 0:
-        raise DesignError(f"r_u: the LQ input weight must be > 0, got {params['r_u']!r}")
-    if params["Ts"] <= 0:
-        raise DesignError(f"Ts: the sample period must be > 0, got {params['Ts']!r}")
-    A, B = model_matrices(params)
-
-    # Design, naming the model parameters if it fails
-    mode, Ts, xm0 = params["mode"], params["Ts"], [params["xm0_pos"], params["xm0_vel"]]
-    weights = "q_int_track" if mode == GAIN_SWITCHING else "q_int"
-    if params["design"] == DISCRETE:
-        lq = lambda q_int: dlqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], q_int],  # noqa: E731
-                                   [[params["r_u"]]], Ts)
+    P = controller_problem(iface, params)
+    design = design_of(iface, P)
+    mode, args = P["mode"], (P["A"], P["B"], P["Cp"], design)
+    if mode == GAIN_SWITCHING:
+        track = design_of(iface, P, "Q_track")
+        law = GainSwitchingLaw(*args, track, P["Ts"], P["xm0"], P["switch_time"], P["ramp_time"])
+    elif mode == INTEGRAL_RESET:
+        law = IntegralResetLaw(*args, P["Ts"], P["xm0"], P["reset_band"])
     else:
-        lq = lambda q_int: lqr_pi(A, B, C_INT, [params["q_pos"], params["q_vel"], q_int],  # noqa: E731
-                                  [[params["r_u"]]])
-    try:
-        design = lq(params["q_int"])
-        if mode == GAIN_SWITCHING:
-            track = lq(params["q_int_track"])
-            law = GainSwitchingLaw(A, B, C_INT, design, track, Ts, xm0,
-                                   params["switch_time"], params["ramp_time"])
-        elif mode == INTEGRAL_RESET:
-            law = IntegralResetLaw(A, B, C_INT, design, Ts, xm0, params["reset_band"])
-        else:
-            law = SampledLaw(A, B, C_INT, design, Ts, mode, xm0)
-    except DesignError as exc:
-        raise DesignError(f"model (a11, a12, a21, a22, b1, b2) and weights (q_pos, q_vel, "
-                          f"{weights}, r_u): {exc}") from None
+        law = SampledLaw(*args, P["Ts"], mode, P["xm0"])
     return law, design
 
 
-def build_plant(params):
-    """Return a :class:`PlantStepper` from the plant parameters (:data:`PLANT_DEFAULTS`)."""
-    unknown = set(params) - set(PLANT_DEFAULTS)
-    if unknown:
-        raise DesignError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
-    params = dict(PLANT_DEFAULTS, **params)
-    _finite(params, ("x0_pos", "x0_vel"))
-    A, B = model_matrices(params)
-    return PlantStepper(A, B, [params["x0_pos"], params["x0_vel"]])
+def build_plant(iface, params):
+    """Return a :class:`PlantStepper` for a plant interface (values by reference or by name)."""
+    values = _values(iface, params)
+    _check_finite(iface, values)
+    P = iface.assemble(values)
+    return PlantStepper(P["A"], P["B"], P["x0"])

@@ -7,6 +7,7 @@
 with ``A`` of shape (n, n) and ``B`` of shape (n, r).
 """
 
+import math
 from operator import mul
 
 import numpy as np
@@ -14,7 +15,15 @@ from scipy.linalg import expm
 
 from .errors import DesignError, DimensionError
 
-__all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper"]
+__all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState"]
+
+
+class NonFiniteState(ArithmeticError):
+    """A plant step gave a non-finite state: ``index`` (0-based) and ``value`` of the first."""
+
+    def __init__(self, index, value):
+        super().__init__(f"state {index + 1} is not finite after the step ({value!r})")
+        self.index, self.value = index, value
 
 
 def as_matrix(name, value, shape=None):
@@ -116,6 +125,10 @@ class PlantStepper:
     x0 : array_like, shape (n,)
     """
 
+    #: Step sizes whose rows are kept (oldest dropped first): a host whose step
+    #: t(n+1) - t(n) varies in its last bits must not grow the cache without bound.
+    CACHE_SIZE = 16
+
     def __init__(self, A, B, x0):
         self.A, self.B = check_plant(A, B)
         self.n, self.r = self.B.shape
@@ -134,13 +147,23 @@ class PlantStepper:
         if rows is None:
             Ad, Bd = zoh(self.A, self.B, h)
             rows = tuple(tuple(row) for row in np.hstack([Ad, Bd]).tolist())
+            if len(self._cache) >= self.CACHE_SIZE:
+                del self._cache[next(iter(self._cache))]
             self._cache[h] = rows
         return rows
 
     def step(self, u, h):
-        """Advance by ``h`` with the input vector ``u`` (length r, u + d) held."""
+        """Advance by ``h`` with the input vector ``u`` (length r, u + d) held.
+
+        Raises :class:`NonFiniteState` (and keeps the state) if the new state
+        is not finite: a step too long for an unstable plant, or a huge input.
+        """
         if h != self._h:
             self._h, self._rows_h = h, self.rows(h)
         z = self.x + list(u)
-        self.x = [sum(map(mul, row, z)) for row in self._rows_h]
-        return self.x
+        x = [sum(map(mul, row, z)) for row in self._rows_h]
+        if not all(map(math.isfinite, x)):
+            j = next(i for i, v in enumerate(x) if not math.isfinite(v))
+            raise NonFiniteState(j, x[j])
+        self.x = x
+        return x

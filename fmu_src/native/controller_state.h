@@ -2,13 +2,17 @@
 #ifndef CONTROLLER_STATE_H
 #define CONTROLLER_STATE_H
 
+#define NS (NX + NP)         /* law state s = [x_m; xi] */
+#define NW (NP + NX)         /* sample w = [r; y] */
+
 typedef struct {
-    double s[3];            /* [xm_pos, xm_vel, xi] for the next sample */
-    double u;               /* command of the latest sample */
-    double rows[4][6];      /* [[Cu, Du], [As, Bs]] for this Ts and mode */
-    double track_u[6];      /* mode 2: the tracking design's command row */
-    double r_prev, step_size, lam, reset_band, Ts, t0, t_sample;
-    long since, k_switch, k_ramp, j;
+    double M[(NU + NS) * (NS + NW)];   /* [[Cu, Du], [As, Bs]] (law.py's law_matrices) */
+    double T[NU * (NS + NW)];          /* mode 2: the tracking design's [Cu, Du] */
+    double KI[NU * NP], KT_I[NU * NP]; /* mode 2: main and tracking integral gains */
+    double Cp[NP * NX];                /* mode 3: the tracked outputs */
+    double s[NS], u[NU], r_prev[NP];
+    double step_size, lam, reset_band, Ts, t0, t_sample;
+    long long since, k_switch, k_ramp, j;   /* since < 0: no setpoint change yet */
     int mode, frozen;
 } ModelState;
 

@@ -1,7 +1,7 @@
 /*
  * FMI 2.0 co-simulation plumbing of the native FMUs, shared by both models.
  *
- * Variables are addressed through design.h's tables (value reference -> type
+ * Variables are addressed through model.h's tables (value reference -> type
  * and slot); the model (controller.c, plant.c) does the equations. Protocol
  * checks as in the Python flavour: fmi2DoStep rejects a step after a failure,
  * h <= 0 and a wrong communication point with an expected-versus-actual
@@ -17,7 +17,8 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "native.h"
+#define MODEL_DEFINE_TABLES
+#include "model.h"
 
 typedef struct {
     State st;
@@ -51,7 +52,7 @@ static fmi2Status fail(Instance *in, const char *function, const char *why)
 static void defaults(State *s)
 {
     int k;
-    memset(s, 0, sizeof *s);
+    memset(s, 0, sizeof *s);   /* t_next = 0 until fmi2SetupExperiment */
     for (k = 0; k < N_VARS; ++k) {
         if (VARS[k].type == 'R') s->R[VARS[k].slot] = VARS[k].start;
         else s->I[VARS[k].slot] = (int)VARS[k].start;
@@ -62,6 +63,75 @@ static int find(fmi2ValueReference vr, char type)
 {
     if (vr >= (fmi2ValueReference)N_VARS || VARS[vr].type != type) return -1;
     return VARS[vr].slot;
+}
+
+/* ---- the design problem from the variables (native.h) -------------------------- */
+
+static double value_of(const State *s, int vr)
+{
+    return VARS[vr].type == 'R' ? s->R[VARS[vr].slot] : (double)s->I[VARS[vr].slot];
+}
+
+void source_values(const State *s, const Source *src, double *out)
+{
+    int k;
+    for (k = 0; k < src->rows * src->cols; ++k)
+        out[k] = src->vr[k] >= 0 ? value_of(s, src->vr[k]) : src->base[k];
+}
+
+double source_value(const State *s, const Source *src)
+{
+    return src->vr[0] >= 0 ? value_of(s, src->vr[0]) : src->base[0];
+}
+
+const char *entry_name(const Source *src, int k, char *buf, size_t len)
+{
+    if (src->vr[k] >= 0) snprintf(buf, len, "%s", VARS[src->vr[k]].name);
+    else snprintf(buf, len, "%s[%d,%d]", src->key, k / src->cols + 1, k % src->cols + 1);
+    return buf;
+}
+
+const char *number(double x, char *buf, size_t len)
+{
+    if (isnan(x)) snprintf(buf, len, "nan");
+    else if (isinf(x)) snprintf(buf, len, "%s", x > 0 ? "inf" : "-inf");
+    else snprintf(buf, len, "%.17g", x);
+    return buf;
+}
+
+int check_finite_parameters(const State *s, char *why, size_t len)
+{
+    int k;
+    char x[40];
+    for (k = 0; k < N_VARS; ++k) {
+        if (VARS[k].type == 'R' && VARS[k].causality == CAUS_PARAMETER &&
+            !isfinite(s->R[VARS[k].slot])) {
+            snprintf(why, len, "%s: must be a finite number, got %s", VARS[k].name,
+                     number(s->R[VARS[k].slot], x, sizeof x));
+            return 0;
+        }
+    }
+    return 1;
+}
+
+int read_inputs(const State *s, const Source *src, double *out, char *why, size_t len)
+{
+    int k, n = src->rows * src->cols, bad = 0;
+    for (k = 0; k < n; ++k) {
+        out[k] = s->R[VARS[src->vr[k]].slot];
+        if (!isfinite(out[k])) bad = 1;
+    }
+    if (bad) {
+        size_t used;
+        char x[40];
+        snprintf(why, len, "fmi2DoStep: inputs must be finite, got ");
+        for (k = 0; k < n; ++k) {
+            used = strlen(why);
+            snprintf(why + used, len - used, "%s%s = %s", k ? ", " : "", VARS[src->vr[k]].name,
+                     number(out[k], x, sizeof x));
+        }
+    }
+    return !bad;
 }
 
 /* ---- lifecycle --------------------------------------------------------------- */
@@ -116,17 +186,13 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *in = (Instance *)c;
-    char why[600];
-    int k;
-    for (k = 0; k < N_VARS; ++k) {
-        if (VARS[k].type == 'R' && VARS[k].parameter && !isfinite(in->st.R[VARS[k].slot])) {
-            snprintf(why, sizeof why, "invalid parameter: %s: must be a finite number, got %g",
-                     VARS[k].name, in->st.R[VARS[k].slot]);
-            return fail(in, "fmi2ExitInitializationMode", why);
-        }
+    char why[sizeof in->st.failure];
+    if (!model_exit_initialization(&in->st, why, sizeof why)) {
+        in->st.failed = 1;
+        snprintf(in->st.failure, sizeof in->st.failure, "%s", why);
+        say(in, fmi2Error, "%s: %s", in->name, why);
+        return fmi2Error;
     }
-    if (!model_exit_initialization(&in->st, why, sizeof why))
-        return fail(in, "fmi2ExitInitializationMode", why);
     in->st.initialized = 1;
     return fmi2OK;
 }
@@ -180,7 +246,13 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     size_t k;
     for (k = 0; k < n; ++k) {
         int slot = find(vr[k], 'R');
-        if (slot < 0 || (in->st.initialized && VARS[vr[k]].parameter)) {
+        if (slot >= 0 && (VARS[vr[k]].causality == CAUS_OUTPUT || VARS[vr[k]].causality == CAUS_CALCULATED)) {
+            say(in, fmi2Error, "%s: fmi2SetReal: %s is computed by the FMU (%s): it cannot be set",
+                in->name, VARS[vr[k]].name,
+                VARS[vr[k]].causality == CAUS_OUTPUT ? "output" : "calculatedParameter");
+            return fmi2Error;
+        }
+        if (slot < 0 || (in->st.initialized && VARS[vr[k]].causality == CAUS_PARAMETER)) {
             if (slot < 0)
                 say(in, fmi2Error, "%s: fmi2SetReal: %u is not the value reference of a Real",
                     in->name, vr[k]);
@@ -200,7 +272,13 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     size_t k;
     for (k = 0; k < n; ++k) {
         int slot = find(vr[k], 'I');
-        if (slot < 0 || (in->st.initialized && VARS[vr[k]].parameter)) {
+        if (slot >= 0 && (VARS[vr[k]].causality == CAUS_OUTPUT || VARS[vr[k]].causality == CAUS_CALCULATED)) {
+            say(in, fmi2Error, "%s: fmi2SetInteger: %s is computed by the FMU (%s): it cannot be set",
+                in->name, VARS[vr[k]].name,
+                VARS[vr[k]].causality == CAUS_OUTPUT ? "output" : "calculatedParameter");
+            return fmi2Error;
+        }
+        if (slot < 0 || (in->st.initialized && VARS[vr[k]].causality == CAUS_PARAMETER)) {
             if (slot < 0)
                 say(in, fmi2Error, "%s: fmi2SetInteger: %u is not the value reference of an Integer",
                     in->name, vr[k]);
@@ -235,7 +313,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
     Instance *in = (Instance *)c;
-    char why[600];
+    char why[sizeof in->st.failure];
     (void)noSetPrior;
     if (in->st.failed) {
         snprintf(why, sizeof why, "fmi2DoStep: instance is in the error state: %s", in->st.failure);
@@ -243,6 +321,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         return fmi2Error;
     }
     if (!in->st.initialized) return fail(in, "fmi2DoStep", "fmi2DoStep before initialization ended");
+    if (!isfinite(t)) {
+        snprintf(why, sizeof why, "expected a finite currentCommunicationPoint, got %g", t);
+        return fail(in, "fmi2DoStep", why);
+    }
     if (!(h > 0.0) || !isfinite(h)) {
         snprintf(why, sizeof why, "expected communicationStepSize > 0, got %.17g", h);
         return fail(in, "fmi2DoStep", why);

@@ -3,8 +3,9 @@
 #define PLANT_STATE_H
 
 typedef struct {
-    double x[2];            /* [x_pos, x_vel] */
-    double h, Ad[2][2], Bd[2];   /* ZOH of the latest step size */
+    double x[NX];
+    double A[NX * NX], B[NX * NU];     /* the model, read when initialization ends */
+    double h, Ad[NX * NX], Bd[NX * NU];/* ZOH of the latest step size */
     int have_zoh;
 } ModelState;
 
