@@ -90,6 +90,8 @@ class TableSlave(Fmi2Slave):
         self._fixed = {vr for vr, v in enumerate(variables) if v.causality == "parameter"}
         self._computed = {vr for vr, v in enumerate(variables)
                           if v.causality in ("output", "calculatedParameter")}
+        self._inputs_real = {vr for vr, v in enumerate(variables)
+                             if v.causality == "input" and v.type == "Real"}
         self.check_shared_modules()
 
     # pythonfmu's get_real/set_real check the type of every variable and call a
@@ -110,6 +112,11 @@ class TableSlave(Fmi2Slave):
         return [int(self.values[vr]) for vr in vrs]
 
     def set_real(self, vrs, values):
+        if self._inputs_real.issuperset(vrs):        # the per-step path: inputs only
+            mine = self.values
+            for vr, value in zip(vrs, values):
+                mine[vr] = value
+            return
         self._set(vrs, values, self._reals, "fmi2SetReal", "a Real", float)
 
     def set_integer(self, vrs, values):
@@ -306,6 +313,8 @@ class PlantSlave(TableSlave):
         iface = self.INTERFACE
         self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
         self._y, self._x = iface.vrs("y"), iface.vrs("x")
+        self._ud = list(zip(self._u, self._d))
+        self._xyn = list(zip(self._x, self._y, self._n))
 
     def _initialize(self):
         self.plant = build_plant(self.INTERFACE, self.values)
@@ -323,7 +332,7 @@ class PlantSlave(TableSlave):
 
     def _outputs(self, x):
         values = self.values
-        for vr_x, vr_y, vr_n, xj in zip(self._x, self._y, self._n, x):
+        for (vr_x, vr_y, vr_n), xj in zip(self._xyn, x):
             values[vr_x] = xj
             values[vr_y] = xj + values[vr_n]
 
@@ -332,11 +341,14 @@ class PlantSlave(TableSlave):
         if self.plant is None:
             raise RuntimeError("fmi2DoStep before initialization ended")
         names = self.INTERFACE.variables
-        u = self._inputs(self._u, names)
-        d = self._inputs(self._d, names)
-        self._inputs(self._n, names)
+        values = self.values
+        u = [values[a] + values[b] for a, b in self._ud]
+        if not all(map(math.isfinite, u)) or not all(map(math.isfinite, (values[vr] for vr in self._n))):
+            for vrs in (self._u, self._d, self._n):
+                self._inputs(vrs, names)             # raises naming the inputs
+            raise ValueError(f"the force u + d is not finite ({u})")
         try:
-            x = self.plant.step([a + b for a, b in zip(u, d)], h)
+            x = self.plant.step(u, h)
         except NonFiniteState as exc:
             raise ValueError(f"the state {names[self._x[exc.index]].name} is not finite after the "
                              f"step ({num(exc.value)}): the step of {h:g} s is too long for this "

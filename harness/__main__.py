@@ -73,7 +73,7 @@ def cmd_step(args):
                   q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
                   noise_vel=args.noise_vel, loads=[parse_at(s) for s in args.load],
                   setpoints=[parse_at(s) for s in args.setpoint], band_load=band,
-                  seed=args.seed, flavour=args.flavour)
+                  seed=args.seed, flavour=args.flavour, pair=args.pair, channel=args.channel)
     _, metrics = _run(sc, args.fmus, Path(args.out), f"{args.amplitude:g} m step, {sc.label()}, {sc.order}")
     print(_table([(sc.label(), metrics)]))
     print(f"wrote {args.out}/result.csv, metrics.json, response.png")
@@ -109,9 +109,6 @@ def cmd_paper(args):
     from .paper import run_paper
     from .report import claims
 
-    if args.flavour != "python":
-        raise ValueError("the paper's experiments re-design the controller (q_int = 1e8 and 1e14), "
-                         "which the native FMUs cannot do at run time: use --flavour python")
     print(f"reproducing the paper into {args.out}")
     summary = run_paper(args.fmus, args.out, only=args.only, flavour=args.flavour)
     for where, claim, paper, ours, verdict in claims(summary):
@@ -150,7 +147,7 @@ def cmd_crosscheck(args):
 def cmd_bench(args):
     from .bench import bench
 
-    bench(args.fmus, duration=args.duration, repeat=args.repeat, flavour=args.flavour)
+    bench(args.fmus, duration=args.duration, repeat=args.repeat, flavour=args.flavour, pair=args.pair)
 
 
 def parser():
@@ -158,6 +155,8 @@ def parser():
     p.add_argument("--fmus", default=str(DEFAULT_FMUS), help="folder with the built FMUs")
     p.add_argument("--flavour", choices=("python", "native"), default="python",
                    help="pythonfmu FMUs, or the C FMUs of build_fmu.py --native")
+    p.add_argument("--pair", help="a spec pair <PAIR>Controller.fmu, <PAIR>Plant.fmu (build_fmu.py "
+                                  "--spec) instead of the paper's scalar FMUs")
     sub = p.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("step", help="one setpoint step of the closed loop")
@@ -176,6 +175,8 @@ def parser():
     s.add_argument("--random-load", metavar="SIGMA@HZ",
                    help="seeded band-limited random load: std SIGMA newtons, Butterworth cutoff HZ")
     s.add_argument("--seed", type=int, default=0, help="noise seed")
+    s.add_argument("--channel", type=int, default=1,
+                   help="tracked output that steps (1-based, for a spec pair; default 1)")
     s.add_argument("--out", required=True)
     s.set_defaults(func=cmd_step)
 

@@ -52,6 +52,51 @@ def baseline_loop(gains, A, B, r, n_steps, h=H):
     return xp, vp
 
 
+def baseline_rows_loop(rows, plant_rows, w_of_x, n_s, n_u, n_steps):
+    """The sampled law ``[u; s+] = M [s; w]`` and the plant ``x+ = [Ad | Bd] [x; u]`` of any
+    spec pair as a plain-float loop (Gauss-Seidel, h = Ts); returns x(t_N)."""
+    from operator import mul
+
+    s = [0.0] * n_s
+    x = [0.0] * len(plant_rows)
+    for _ in range(n_steps):
+        out = [sum(map(mul, row, s + w_of_x(x))) for row in rows]
+        u, s = out[:n_u], out[n_u:]
+        z = x + u
+        x = [sum(map(mul, row, z)) for row in plant_rows]
+    return x
+
+
+def _spec_baseline(paths, amplitude, h):
+    """(loop, tracked row) of a spec pair's plain-float baseline, from the controller's gains."""
+    from fmu_src.maglev_core.design import PIDesign
+    from fmu_src.maglev_core.law import law_matrices
+    from fmu_src.maglev_core.plant import zoh
+
+    probe = Fmu(paths["controller"], "probe")
+    try:
+        probe.initialize(0.0)
+        names = {v.name for v in probe.md.modelVariables}
+        dims = lambda base: max(int(n[len(base) + 1:].split(",")[0].rstrip("]"))  # noqa: E731
+                                for n in names if n.startswith(base + "["))
+        n, r, p = dims("y"), dims("u"), dims("r")
+        get = lambda key, a, b: np.array(probe.get([f"{key}[{i + 1},{j + 1}]" for i in range(a)  # noqa: E731
+                                                    for j in range(b)])).reshape(a, b)
+        A, B, Cp = get("A", n, n), get("B", n, r), get("Cp", p, n)
+        design = PIDesign(K_C=get("K_C", r, n), K_I=get("K_I", r, p), P=None, N_x=get("N_x", n, p),
+                          N_u=get("N_u", r, p), poles=None)
+        Ts = probe.get(["Ts"])[0]
+    finally:
+        probe.close()
+    As, Bs, Cu, Du = law_matrices(A, B, Cp, design, Ts, 1)
+    rows = np.block([[Cu, Du], [As, Bs]]).tolist()
+    Ad, Bd = zoh(A, B, h)
+    plant_rows = np.hstack([Ad, Bd]).tolist()
+    setpoint = [amplitude] + [0.0] * (p - 1)
+    return (lambda steps: baseline_rows_loop(rows, plant_rows, lambda x: setpoint + x, n + p, r, steps),
+            Cp[0])
+
+
 def _timed(fn):
     t0 = time.perf_counter()
     out = fn()
@@ -67,26 +112,31 @@ def _peak_alloc(fn):
     return peak
 
 
-def bench(fmu_dir, duration=1.0, repeat=3, flavour="python"):
+def bench(fmu_dir, duration=1.0, repeat=3, flavour="python", pair=None):
     """Run the benchmark and print its figures; returns them as a dict."""
-    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration, flavour=flavour)
+    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration, flavour=flavour, pair=pair)
     n = sc.n_steps
-    paths = fmu_paths(fmu_dir, flavour)
-    probe = Fmu(paths["MultiscaleController"], "probe")
-    try:
-        probe.initialize(0.0)
-        gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
-        model = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
-    finally:
-        probe.close()
-    A = [[model[0], model[1]], [model[2], model[3]]]
-    B = [model[4], model[5]]
+    paths = fmu_paths(fmu_dir, flavour, pair)
+    if pair is None:
+        probe = Fmu(paths["controller"], "probe")
+        try:
+            probe.initialize(0.0)
+            gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
+            model = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
+        finally:
+            probe.close()
+        A = [[model[0], model[1]], [model[2], model[3]]]
+        B = [model[4], model[5]]
+        baseline_n = lambda steps: baseline_loop(gains, A, B, sc.amplitude, steps)  # noqa: E731
+        tracked = np.array([1.0, 0.0])
+    else:
+        baseline_n, tracked = _spec_baseline(paths, sc.amplitude, sc.h)
 
     def cosim():
         return simulate(sc, fmu_dir)
 
     def baseline():
-        return baseline_loop(gains, A, B, sc.amplitude, n)
+        return baseline_n(n)
 
     fmu_runs = [_timed(cosim) for _ in range(repeat)]
     base_runs = [_timed(baseline) for _ in range(repeat)]
@@ -96,8 +146,8 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python"):
     base_wall = min(w for _, w in base_runs)
     fmu_peak, base_peak = _peak_alloc(cosim), _peak_alloc(baseline)
     # the table ends at t_(n-1), reached by the baseline in n - 1 steps
-    x_end = fmu_runs[-1][0]["plant.x_pos"][-1]
-    x_base = baseline_loop(gains, A, B, sc.amplitude, n - 1)[0]
+    x_end = fmu_runs[-1][0]["loop.y"][-1]
+    x_base = float(np.dot(tracked, baseline_n(n - 1)))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
     f = {
@@ -117,7 +167,7 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python"):
         "process_peak_rss_mib": rss,
         "final_position_difference_m": abs(x_end - x_base),
     }
-    print(f"benchmark ({flavour} FMUs): {duration:g} s of closed loop at {1 / H:g} Hz = {n} "
+    print(f"benchmark ({flavour} FMUs{', pair ' + pair if pair else ''}): {duration:g} s of closed loop at {1 / H:g} Hz = {n} "
           f"communication steps, best of {repeat}, one core")
     print(f"  FMUs, first run (extract, import, instantiate, design, step, free)"
           f"  {cold_wall * 1e3:8.1f} ms   real-time factor {duration / cold_wall:6.1f}")
@@ -132,5 +182,5 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python"):
     print(f"  peak Python allocations: FMUs {f['fmu_python_peak_kib']:.1f} KiB, baseline "
           f"{f['baseline_python_peak_kib']:.1f} KiB, ratio {f['memory_ratio_fmu_over_baseline']:.0f}")
     print(f"  process peak RSS {rss:.1f} MiB")
-    print(f"  final position, FMUs vs baseline: |difference| {f['final_position_difference_m']:.3g} m")
+    print(f"  final tracked output, FMUs vs baseline: |difference| {f['final_position_difference_m']:.3g}")
     return f

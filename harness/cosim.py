@@ -8,7 +8,9 @@ each step, so sample i is the state at t_(i+1).
 
 import numpy as np
 
-from .scenario import H, LOOP, MODES, fmu_paths
+from .fmu import model_description
+from .loop import loop_signals
+from .scenario import H, MODES, fmu_paths
 
 __all__ = ["libcosim_loop", "libcosim_ssp"]
 
@@ -58,12 +60,13 @@ def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H,
     paths = fmu_paths(fmu_dir, flavour)
     ex = CosimExecution.from_step_size(step_size=int(round(h * NS)))
     slaves = {"controller": ex.add_local_slave(CosimLocalSlave(
-                  fmu_path=str(paths["MultiscaleController"]), instance_name="controller")),
+                  fmu_path=str(paths["controller"]), instance_name="controller")),
               "plant": ex.add_local_slave(CosimLocalSlave(
-                  fmu_path=str(paths["MaglevPlant"]), instance_name="plant"))}
+                  fmu_path=str(paths["plant"]), instance_name="plant"))}
     refs = {inst: {v.name.decode(): v.reference for v in ex.slave_variables(idx)}
             for inst, idx in slaves.items()}
-    for c in LOOP:
+    loop = loop_signals(model_description(paths["controller"]), model_description(paths["plant"]))
+    for c in loop.connections:
         ex.connect_real_variables(slaves[c.src], refs[c.src][c.src_var],
                                   slaves[c.dst], refs[c.dst][c.dst_var])
     ex.real_initial_value(slaves["controller"], refs["controller"]["r"], float(amplitude))

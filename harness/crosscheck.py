@@ -52,7 +52,7 @@ def _write_flavour(fmu_dir, out, flavour, suffix, paths):
     written = {}
     for inst, base in INSTANCES.items():
         model = base + suffix
-        fmu = Fmu(paths[base], inst)
+        fmu = Fmu(paths[inst], inst)
         names = [v.name for v in fmu.md.modelVariables]
         kinds = {v.name: v.causality for v in fmu.md.modelVariables}
         inputs = {v: loop[f"{inst}.{v}"] for v in names
@@ -64,7 +64,7 @@ def _write_flavour(fmu_dir, out, flavour, suffix, paths):
         if folder.exists():
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
-        shutil.copy2(paths[base], folder / f"{model}.fmu")
+        shutil.copy2(paths[inst], folder / f"{model}.fmu")
         write_columns(folder / f"{model}_in.csv", {"time": t, **inputs})
         write_columns(folder / f"{model}_ref.csv", {"time": t, **outputs})
         (folder / f"{model}_ref.opt").write_text(

@@ -21,7 +21,7 @@ from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy import calloc, free
 from fmpy.logging import addLoggerProxy
 
-__all__ = ["FmuError", "Fmu"]
+__all__ = ["FmuError", "Fmu", "model_description"]
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
@@ -66,6 +66,11 @@ def _extracted(path):
         entry = (extract(path, tempfile.mkdtemp(prefix="fmu_")), read_model_description(path))
         _EXTRACTED[key] = entry
     return entry
+
+
+def model_description(path):
+    """The FMU's model description (fmpy's), read once per process and file version."""
+    return _extracted(str(path))[1]
 
 
 @atexit.register

@@ -380,7 +380,7 @@ def context(fmu_dir, out, flavour="python"):
     out.mkdir(parents=True, exist_ok=True)
     paths = fmu_paths(fmu_dir, flavour)
     return {"fmus": fmu_dir, "flavour": flavour, "out": out,
-            "design": read_design(paths["MultiscaleController"])}
+            "design": read_design(paths["controller"])}
 
 
 def run_paper(fmu_dir, out, only=None, progress=print, flavour="python"):

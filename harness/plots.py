@@ -28,11 +28,11 @@ def plot_responses(path, runs, amplitude, title, loads=()):
                              gridspec_kw={"height_ratios": [3, 2, 2]})
     styles = ["-", "--", "-.", ":"]
     first = runs[0][1]
-    axes[0].plot(first["time"] * 1e3, first["controller.r"] * f_big, color="0.6", lw=1,
+    axes[0].plot(first["time"] * 1e3, first["loop.r"] * f_big, color="0.6", lw=1,
                  label="setpoint r")
-    dev = [np.abs(res["plant.x_pos"] - res["controller.r"]) for _, res in runs]
+    dev = [np.abs(res["loop.y"] - res["loop.r"]) for _, res in runs]
     # zoom on the holds: |x - r| over the second half of each setpoint segment
-    r = first["controller.r"]
+    r = first["loop.r"]
     edges = np.r_[0, np.flatnonzero(np.diff(r)) + 1, len(r)]
     hold = np.zeros(len(r), dtype=bool)
     for a, b in zip(edges[:-1], edges[1:]):
@@ -42,9 +42,9 @@ def plot_responses(path, runs, amplitude, title, loads=()):
     for i, (label, res) in enumerate(runs):
         t_ms = res["time"] * 1e3
         ls = styles[i % len(styles)]
-        axes[0].plot(t_ms, res["plant.x_pos"] * f_big, ls, lw=1.5, label=label)
-        axes[1].plot(t_ms, (res["plant.x_pos"] - res["controller.r"]) * f_dev, ls, lw=1.2, label=label)
-        axes[2].plot(t_ms, res["plant.u"], ls, lw=1.2, label=label)
+        axes[0].plot(t_ms, res["loop.y"] * f_big, ls, lw=1.5, label=label)
+        axes[1].plot(t_ms, (res["loop.y"] - res["loop.r"]) * f_dev, ls, lw=1.2, label=label)
+        axes[2].plot(t_ms, res["loop.u"], ls, lw=1.2, label=label)
     for at, value in loads:
         for ax in axes:
             ax.axvline(at * 1e3, color="tab:red", lw=0.8, alpha=0.5)

@@ -1,43 +1,55 @@
-"""The closed loop of the paper's Fig. 1 as a co-simulation of the two FMUs.
+"""The closed loop of the paper's Fig. 1 as a co-simulation of a controller FMU and a plant FMU.
 
-Connections: ``plant.y_pos -> controller.y_pos``, ``plant.y_vel ->
-controller.y_vel``, ``controller.u -> plant.u``. Signals: the setpoint
-``controller.r``, the load ``plant.d`` and the measurement noise
-``plant.n_pos``, ``plant.n_vel``. The noise set before step k is the sample
-that belongs to the end of the step, ``n(t_{k+1})``; ``n(t_0)`` is the start
-value, so that ``y(t_k) = x(t_k) + n(t_k)`` for every k.
+Connections by name (:mod:`harness.loop`): ``plant.y_pos -> controller.y_pos``
+... (scalar interface) or ``plant.y[j] -> controller.y[j]``, ``controller.u[k]
+-> plant.u[k]`` (a spec pair). Signals: the setpoints ``controller.r`` (or
+``r[i]``), the loads ``plant.d`` (or ``d[k]``) and the measurement noise
+``plant.n_pos``, ``plant.n_vel`` (or ``n[j]``). The noise set before step k is
+the sample that belongs to the end of the step, ``n(t_{k+1})``; ``n(t_0)`` is
+the start value, so that ``y(t_k) = x(t_k) + n(t_k)`` for every k.
+
+The result table gets three derived columns for the stepped channel:
+``loop.r`` (its setpoint), ``loop.y`` (its true tracked output ``C' x``) and
+``loop.u`` (the command with the largest peak).
 """
 
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+import numpy.lib.recfunctions as rfn
 
 from . import signals as sig
-from .fmu import Fmu
-from .master import Connection, run
+from .fmu import Fmu, model_description
+from .loop import loop_signals
+from .master import run
 from .metrics import load_metrics, step_metrics
 
-__all__ = ["H", "Scenario", "simulate", "fmu_paths", "LOOP"]
+__all__ = ["H", "Scenario", "simulate", "fmu_paths", "MODES", "FLAVOURS"]
 
 #: Communication step of the paper's DSP: 5 kHz.
 H = 2e-4
 
-LOOP = (Connection("plant", "y_pos", "controller", "y_pos"),
-        Connection("plant", "y_vel", "controller", "y_vel"),
-        Connection("controller", "u", "plant", "u"))
-
 MODES = {"conventional": 0, "multiscale": 1, "switching": 2, "reset": 3}
+FLAVOURS = {"python": "", "native": "Native"}
+#: The FMUs of the first version's scalar interface (the paper's x-axis).
+SCALAR_PAIR = ("MultiscaleController", "MaglevPlant")
 
 
 @dataclass
 class Scenario:
     """A setpoint step with optional load steps and measurement noise.
 
-    The setpoint steps from 0 to ``amplitude`` at ``step_time``; ``setpoints``
-    are further ``(time, metres)`` changes (a step sequence). ``loads`` are
-    ``(time, newtons)`` steps; noise is white Gaussian with the given standard
-    deviations, seeded; ``band_load`` adds seeded band-limited random load
-    ``(sigma_N, cutoff_hz)``.
+    The setpoint of tracked output ``channel`` (1-based) steps from 0 to
+    ``amplitude`` at ``step_time``; ``setpoints`` are further ``(time, value)``
+    changes of it (a step sequence). ``loads`` are ``(time, value)`` steps on
+    load input ``load_channel``; noise is white Gaussian, seeded:
+    ``noise_pos``, ``noise_vel`` on the first two measured states, ``noise``
+    ``{state index (1-based): sigma}`` on any; ``band_load`` adds seeded
+    band-limited random load ``(sigma, cutoff_hz)``. ``pair``: the spec name
+    of a structured pair (``<pair>Controller.fmu``, ``<pair>Plant.fmu``);
+    None for the paper's scalar FMUs. ``q_int`` is set on the scalar
+    controller only (a spec controller has ``Q[a,b]``: use ``controller``).
     """
 
     mode: str = "multiscale"
@@ -48,6 +60,7 @@ class Scenario:
     order: str = "gauss-seidel"
     noise_pos: float = 0.0
     noise_vel: float = 0.0
+    noise: dict = field(default_factory=dict)
     loads: list = field(default_factory=list)
     setpoints: list = field(default_factory=list)
     band_load: tuple = None
@@ -56,6 +69,9 @@ class Scenario:
     controller: dict = field(default_factory=dict)
     plant: dict = field(default_factory=dict)
     flavour: str = "python"
+    pair: str = None
+    channel: int = 1
+    load_channel: int = 1
 
     @property
     def n_steps(self):
@@ -65,25 +81,28 @@ class Scenario:
     def label(self):
         names = {"multiscale": "multiscale", "conventional": "conventional optimal PI",
                  "switching": "gain switching", "reset": "integral reset"}
-        return f"{names.get(self.mode, self.mode)} (q_int = {self.q_int:g})"
+        name = names.get(self.mode, self.mode)
+        return name if self.pair else f"{name} (q_int = {self.q_int:g})"
 
 
-FLAVOURS = {"python": "", "native": "Native"}
+def fmu_paths(fmu_dir, flavour="python", pair=None):
+    """Paths of a pair's controller and plant FMU in ``fmu_dir``: ``{"controller": ..., "plant": ...}``.
 
-
-def fmu_paths(fmu_dir, flavour="python"):
-    """Paths of the two FMUs of a flavour in ``fmu_dir``, keyed by the Python names.
-
-    ``python``: the pythonfmu FMUs; ``native``: the C FMUs of ``build_fmu.py --native``.
+    ``python``: the pythonfmu FMUs; ``native``: the C FMUs. ``pair``: a spec
+    name (``build_fmu.py --spec``), or None for the paper's scalar FMUs.
     """
     if flavour not in FLAVOURS:
         raise ValueError(f"flavour must be one of {sorted(FLAVOURS)}, got {flavour!r}")
     fmu_dir = Path(fmu_dir)
     suffix = FLAVOURS[flavour]
-    paths = {name: fmu_dir / f"{name}{suffix}.fmu" for name in ("MultiscaleController", "MaglevPlant")}
-    for name, path in paths.items():
+    names = SCALAR_PAIR if pair is None else (f"{pair}Controller", f"{pair}Plant")
+    paths = {kind: fmu_dir / f"{name}{suffix}.fmu" for kind, name in zip(("controller", "plant"), names)}
+    for path in paths.values():
         if not path.is_file():
-            hint = "python build_fmu.py --native" if suffix else "python build_fmu.py"
+            if pair is None:
+                hint = "python build_fmu.py --native" if suffix else "python build_fmu.py"
+            else:
+                hint = "python build_fmu.py --spec <the spec file of " + pair + ">"
             raise FileNotFoundError(f"{path} not found: run `{hint}` first")
     return paths
 
@@ -92,40 +111,77 @@ def simulate(sc, fmu_dir, progress=False):
     """Run the scenario; return :class:`harness.master.Result` (raises RunError)."""
     if sc.mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
-    paths = fmu_paths(fmu_dir, sc.flavour)
+    paths = fmu_paths(fmu_dir, sc.flavour, sc.pair)
     n = sc.n_steps
-    controller = Fmu(paths["MultiscaleController"], "controller",
-                     dict({"mode": MODES[sc.mode], "q_int": sc.q_int}, **sc.controller))
-    plant = Fmu(paths["MaglevPlant"], "plant", dict(sc.plant))
+    start = {"mode": MODES[sc.mode]}
+    if any(v.name == "q_int" for v in model_description(paths["controller"]).modelVariables):
+        start["q_int"] = sc.q_int
+    controller = Fmu(paths["controller"], "controller", dict(start, **sc.controller))
+    plant = Fmu(paths["plant"], "plant", dict(sc.plant))
+    loop = loop_signals(controller.md, plant.md)
+    for what, index, names in (("channel", sc.channel, loop.setpoints),
+                               ("load_channel", sc.load_channel, loop.loads)):
+        if not 1 <= index <= len(names):
+            raise ValueError(f"{what} must lie in 1..{len(names)}, got {index}")
+
     d = sig.load_steps(n, sc.h, sc.loads)
     if sc.band_load:
         sigma, cutoff = sc.band_load
         d = d + sig.band_limited_noise(n, sc.h, sigma, cutoff, sc.seed, channel=2)
-    n_pos = sig.white_noise(n + 1, sc.noise_pos, sc.seed, channel=0)
-    n_vel = sig.white_noise(n + 1, sc.noise_vel, sc.seed, channel=1)
-    setpoint = sig.steps(n, sc.h, [(sc.step_time, sc.amplitude)] + list(sc.setpoints))
-    signals = {("controller", "r"): setpoint,
-               ("plant", "d"): d,
-               ("plant", "n_pos"): n_pos[1:],
-               ("plant", "n_vel"): n_vel[1:]}
-    start = {"plant": {"n_pos": n_pos[0], "n_vel": n_vel[0]}}
-    return run([controller, plant], list(LOOP), signals, sc.h, n, order=sc.order,
-               start_values=start, progress=progress)
+    sigmas = dict(sc.noise)
+    sigmas.setdefault(1, sc.noise_pos)
+    sigmas.setdefault(2, sc.noise_vel)
+    signals = {("controller", loop.setpoints[sc.channel - 1]):
+               sig.steps(n, sc.h, [(sc.step_time, sc.amplitude)] + list(sc.setpoints)),
+               ("plant", loop.loads[sc.load_channel - 1]): d}
+    start_plant = {}
+    for j, name in enumerate(loop.noises):
+        if sigmas.get(j + 1, 0.0):
+            samples = sig.white_noise(n + 1, sigmas[j + 1], sc.seed, channel=j if j < 2 else j + 1)
+            signals[("plant", name)] = samples[1:]
+            start_plant[name] = samples[0]
+    for j, name in enumerate(loop.noises):      # the scalar loop has always recorded both
+        if not loop.structured:
+            signals.setdefault(("plant", name), np.zeros(n))
+    result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
+                 start_values={"plant": start_plant}, progress=progress)
+    return _with_loop_columns(result, loop, sc)
+
+
+def _Cp(loop, sc):
+    """The tracked outputs of the scenario's controller (its Cp parameters may be set)."""
+    Cp = loop.Cp.copy()
+    for (i, j), _ in np.ndenumerate(Cp):
+        Cp[i, j] = sc.controller.get(f"Cp[{i + 1},{j + 1}]", Cp[i, j])
+    return Cp
+
+
+def _with_loop_columns(result, loop, sc):
+    table = result.table
+    u = [table[f"plant.{c}"] for c in loop.commands]
+    peak = int(np.argmax([np.max(np.abs(x)) if len(x) else 0.0 for x in u]))
+    extra = {"loop.r": table[f"controller.{loop.setpoints[sc.channel - 1]}"],
+             "loop.y": loop.tracked(table, sc.channel, _Cp(loop, sc)) * np.ones(len(table)),
+             "loop.u": u[peak]}
+    result.table = rfn.append_fields(table, list(extra), list(extra.values()), usemask=False)
+    result.loop = loop
+    return result
 
 
 def window_metrics(sc, result):
-    """Step metrics over [step_time, first load) and load metrics after each load."""
+    """Step metrics of the stepped output over [step_time, first load or setpoint change) and
+    load metrics after each load."""
     t = result["time"]
-    x = result["plant.x_pos"]
-    u = result["plant.u"]
+    y = result["loop.y"]
+    u = result["loop.u"]
     end = min([at for at, _ in sc.loads + sc.setpoints] + [t[-1] + sc.h])
     win = t < end - 1e-12
-    out = step_metrics(t[win], x[win], u[win], y0=x[0], target=sc.amplitude, t_step=sc.step_time)
+    out = step_metrics(t[win], y[win], u[win], y0=y[0], target=sc.amplitude, t_step=sc.step_time)
     events = sorted(at for at, _ in sc.loads + sc.setpoints)
-    r = result["controller.r"]
+    r = result["loop.r"]
     for i, (at, _) in enumerate(sorted(sc.loads)):
         nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
         w = (t >= at - 1e-12) & (t < nxt - 1e-12)
-        lm = load_metrics(t[w], x[w], r[w][0], at)
+        lm = load_metrics(t[w], y[w], r[w][0], at)
         out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
     return out

@@ -15,14 +15,61 @@
  * teardown included, returned fmi2OK.
  *
  * Build: gcc -O2 -I<fmpy>/c-code fmi2_host.c -o fmi2_host -ldl
+ * Win64: x86_64-w64-mingw32-gcc -O2 -D__USE_MINGW_ANSI_STDIO=1 -I<fmpy>/c-code fmi2_host.c
+ *        -o fmi2_host.exe   (loads binaries/win64/<id>.dll with LoadLibraryEx)
  */
+#ifdef _WIN32
+#include <fcntl.h>
+#include <io.h>
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+#ifdef _WIN32
+#define PLATFORM "win64"
+#define SEP "\\"
+#define EXT ".dll"
+static const char *lib_error(void)
+{
+    static char text[512];
+    DWORD e = GetLastError();
+    int n = snprintf(text, sizeof text, "error %lu", (unsigned long)e);
+    if (FormatMessageA(FORMAT_MESSAGE_FROM_SYSTEM | FORMAT_MESSAGE_IGNORE_INSERTS, NULL, e, 0,
+                       text + n + 2, (DWORD)(sizeof text - n - 2), NULL)) {
+        text[n] = ':';
+        text[n + 1] = ' ';
+        n = (int)strlen(text);
+        while (n > 0 && (text[n - 1] == '\n' || text[n - 1] == '\r' || text[n - 1] == ' '))
+            text[--n] = '\0';
+    }
+    return text;
+}
+static void *lib_open(const char *path)
+{
+    /* altered search path: DLLs the FMU needs are looked up next to it first */
+    return (void *)LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+}
+static void *lib_symbol(void *lib, const char *name)
+{
+    return (void *)GetProcAddress((HMODULE)lib, name);
+}
+static int lib_close(void *lib) { return FreeLibrary((HMODULE)lib) ? 0 : -1; }
+#else
+#define PLATFORM "linux64"
+#define SEP "/"
+#define EXT ".so"
+#define lib_error dlerror
+#define lib_open(path) dlopen(path, RTLD_NOW | RTLD_LOCAL)
+#define lib_symbol dlsym
+#define lib_close dlclose
+#endif
 
 typedef struct {
     void *lib;
@@ -65,9 +112,9 @@ static int check(const Fmu *f, const char *call, fmi2Status status)
 
 static void *symbol(Fmu *f, const char *name)
 {
-    void *p = dlsym(f->lib, name);
+    void *p = lib_symbol(f->lib, name);
     if (!p) {
-        fprintf(stderr, "%s: no %s: %s\n", f->name, name, dlerror());
+        fprintf(stderr, "%s: no %s: %s\n", f->name, name, lib_error());
         exit(1);
     }
     return p;
@@ -78,11 +125,18 @@ static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL
 static void load(Fmu *f, const char *dir, const char *id, const char *guid, const char *name)
 {
     char path[4096], uri[4200];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
+    snprintf(path, sizeof path, "%s" SEP "binaries" SEP PLATFORM SEP "%s" EXT, dir, id);
+#ifdef _WIN32
+    {
+        char *p;
+        for (p = path; *p; ++p)
+            if (*p == '/') *p = '\\';
+    }
+#endif
     f->name = name;
-    f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    f->lib = lib_open(path);
     if (!f->lib) {
-        fprintf(stderr, "%s: cannot load %s: %s\n", name, path, dlerror());
+        fprintf(stderr, "%s: cannot load %s: %s\n", name, path, lib_error());
         exit(1);
     }
     f->instantiate = (fmi2InstantiateTYPE *)symbol(f, "fmi2Instantiate");
@@ -94,7 +148,16 @@ static void load(Fmu *f, const char *dir, const char *id, const char *guid, cons
     f->set_real = (fmi2SetRealTYPE *)symbol(f, "fmi2SetReal");
     f->get_real = (fmi2GetRealTYPE *)symbol(f, "fmi2GetReal");
     f->do_step = (fmi2DoStepTYPE *)symbol(f, "fmi2DoStep");
+#ifdef _WIN32
+    {   /* C:\x\y -> file:///C:/x/y/resources */
+        char *p;
+        snprintf(uri, sizeof uri, "file:///%s/resources", dir);
+        for (p = uri; *p; ++p)
+            if (*p == '\\') *p = '/';
+    }
+#else
     snprintf(uri, sizeof uri, "file://%s/resources", dir);
+#endif
     f->c = f->instantiate(name, fmi2CoSimulation, guid, uri, &callbacks, fmi2False, fmi2False);
     if (!f->c) {
         fprintf(stderr, "%s: fmi2Instantiate failed\n", name);
@@ -106,8 +169,8 @@ static void teardown(Fmu *f, int initialized)
 {
     if (initialized) check(f, "fmi2Terminate", f->terminate(f->c));
     f->free_instance(f->c);
-    if (dlclose(f->lib) != 0) {
-        fprintf(stderr, "%s: dlclose failed: %s\n", f->name, dlerror());
+    if (lib_close(f->lib) != 0) {
+        fprintf(stderr, "%s: unloading failed: %s\n", f->name, lib_error());
         failures++;
     }
 }
@@ -121,6 +184,10 @@ int main(int argc, char **argv)
     long n, k;
     int ok = 1;
 
+#ifdef _WIN32
+    _setmode(_fileno(stdout), _O_BINARY);   /* "\n", not "\r\n", as on Linux */
+    _setmode(_fileno(stderr), _O_BINARY);
+#endif
     if (argc != 20) {
         fprintf(stderr, "usage: %s CTRL_DIR CTRL_ID CTRL_GUID PLANT_DIR PLANT_ID PLANT_GUID "
                 "VR_R VR_CY VR_CV VR_U VR_XI VR_PU VR_PY VR_PV VR_X VR_V N H R\n", argv[0]);
@@ -137,8 +204,8 @@ int main(int argc, char **argv)
     vr_pout[0] = (fmi2ValueReference)atol(argv[15]);    /* x_pos */
     vr_pout[1] = (fmi2ValueReference)atol(argv[16]);    /* x_vel */
     n = atol(argv[17]);
-    h = atof(argv[18]);
-    r = atof(argv[19]);
+    h = strtod(argv[18], NULL);   /* not atof: msvcrt's atof knows no "nan"/"inf"; */
+    r = strtod(argv[19], NULL);   /* mingw maps strtod to its C99 __strtod */
     vr_cin[0] = vr_r;
     vr_cin[1] = vr_cy[0];
     vr_cin[2] = vr_cy[1];

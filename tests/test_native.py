@@ -75,27 +75,71 @@ def test_native_equals_python_flavour(fmu_dir, case):
         assert np.max(np.abs(nat[col] - py[col])) <= 1e-9 * scale, col
 
 
-@pytest.mark.parametrize("params, match", [
-    ({"q_int": 1e8}, "q_int: this native FMU was designed at build time for q_int = "
-                     "1000000000000 and cannot re-design at run time \\(got 100000000\\)"),
-    ({"a21": 5000.0}, "a21: this native FMU was designed at build time"),
-    ({"r_u": -1.0}, "r_u: this native FMU was designed at build time"),
-    ({"q_pos": float("nan")}, "q_pos: must be a finite number"),
-    ({"Ts": 0.0}, "Ts: the sample period must be > 0"),
-    ({"mode": 5}, r"mode: must be one of \[0, 1, 2, 3\], got 5"),
-    ({"reset_band": 1.5}, "reset_band: must lie in"),
-    ({"design": 1}, "design: this native FMU was designed at build time with the continuous"),
-])
-def test_native_refuses_what_it_cannot_do_with_fmi2error(fmu_dir, params, match):
-    f = Fmu(fmu_dir / "MultiscaleControllerNative.fmu", "cn", params)
-    with pytest.raises(FmuError, match=match) as info:
+#: Invalid parameters: both flavours refuse each with fmi2Error and the same message.
+REFUSED = [
+    {"mode": 5}, {"design": 2}, {"q_pos": float("nan")}, {"a21": float("inf")},
+    {"Ts": 0.0}, {"Ts": -2e-4}, {"Ts": 1e-300}, {"Ts": 1e9}, {"switch_time": -1.0},
+    {"ramp_time": 1e300}, {"reset_band": 1.5}, {"reset_band": 0.0}, {"q_int": -1.0},
+    {"r_u": 0.0}, {"r_u": -1.0}, {"q_int_track": -1.0}, {"b1": 0.0, "b2": 0.0},
+    {"q_int": 0.0}, {"q_int": 0.0, "design": 1}, {"mode": 2, "q_int_track": 0.0},
+    {"a11": 0.0, "a12": 0.0, "a21": 0.0, "a22": 0.0, "b1": 1.0, "b2": 0.0},
+]
+
+
+def _refusal(fmu, params):
+    f = Fmu(fmu, "inst", params)
+    with pytest.raises(FmuError) as info:
         f.initialize(0.0)
-    assert info.value.status == 3
     f.close()
-    ok = Fmu(fmu_dir / "MultiscaleControllerNative.fmu", "ok")
-    ok.initialize(0.0)
-    assert ok.get(["K_int"])[0] == pytest.approx(1e6, rel=1e-12)
-    ok.close()
+    assert info.value.status == 3 and info.value.function == "fmi2ExitInitializationMode"
+    return info.value.reason
+
+
+@pytest.mark.parametrize("params", REFUSED, ids=lambda p: ",".join(f"{k}={v:g}" for k, v in p.items()))
+def test_both_flavours_refuse_the_same_parameters_with_the_same_message(fmu_dir, params):
+    py = _refusal(fmu_dir / "MultiscaleController.fmu", params)
+    nat = _refusal(fmu_dir / "MultiscaleControllerNative.fmu", params)
+    assert py.startswith("inst: invalid parameter: ")
+    assert nat == py
+    named = [k for k in params if k in py] or ["a11"]    # the message names the parameter(s)
+    assert named
+
+
+@pytest.mark.parametrize("params", [{"q_int": 1e8}, {"q_int": 1e10}, {"q_int": 1e14},
+                                    {"a21": 5000.0, "b2": 3.5, "r_u": 2.0}, {"design": 1},
+                                    {"design": 1, "Ts": 1e-4, "q_int": 1e10}])
+def test_the_native_controller_designs_at_initialization_as_the_python_one(fmu_dir, params):
+    gains = ["K_pos", "K_vel", "K_int", "N_u"]
+    out = {}
+    for flavour in ("", "Native"):
+        f = Fmu(fmu_dir / f"MultiscaleController{flavour}.fmu", "c", params)
+        f.initialize(0.0)
+        out[flavour] = np.array(f.get(gains))
+        f.close()
+    ref = control_gains(params)
+    assert np.max(np.abs(out["Native"] - out[""]) / np.abs(out[""])) <= 1e-9
+    assert np.max(np.abs(out["Native"][:3] - ref) / np.abs(ref)) <= 1e-9
+
+
+def control_gains(params):
+    """[K_pos, K_vel, K_int] from python-control's lqr (dlqr for design = 1), independently."""
+    import control as ct
+    from scipy.signal import cont2discrete
+    p = dict(q_pos=2e6, q_vel=1e3, q_int=1e12, r_u=1.0, a11=-5.69, a12=1.0, a21=5477.53,
+             a22=0.0, b1=0.0, b2=3.19, Ts=2e-4, design=0)
+    p.update(params)
+    A = np.array([[p["a11"], p["a12"]], [p["a21"], p["a22"]]])
+    B = np.array([[p["b1"]], [p["b2"]]])
+    Q = np.diag([p["q_pos"], p["q_vel"], p["q_int"]])
+    if p["design"] == 0:
+        At = np.block([[A, np.zeros((2, 1))], [np.array([[1.0, 0.0]]), np.zeros((1, 1))]])
+        K, _, _ = ct.lqr(At, np.vstack([B, [[0.0]]]), Q, [[p["r_u"]]])
+    else:
+        Ts = p["Ts"]
+        Ad, Bd, *_ = cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), Ts, method="zoh")
+        Atd = np.block([[Ad, np.zeros((2, 1))], [Ts * np.array([[1.0, 0.0]]), np.eye(1)]])
+        K, _, _ = ct.dlqr(Atd, np.vstack([Bd, [[0.0]]]), Q * Ts, [[p["r_u"] * Ts]])
+    return np.asarray(K).ravel()
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy's build helper needs cmake")

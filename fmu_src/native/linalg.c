@@ -665,16 +665,60 @@ int la_eig(int n, const double *A, double *wr, double *wi)
 
 /* ------------------------------------------------------------------------
  * Matrix exponential: scaling and squaring with the diagonal Pade
- * approximant r_m, m in {3, 5, 7, 9, 13}, chosen from the 1-norm as in
- * Higham, SIAM J. Matrix Anal. Appl. 26 (2005) 1179-1193: the smallest m
- * with ||M||_1 <= theta_m, else M / 2^s with ||M / 2^s||_1 <= theta_13 and
- * s squarings. The backward error is below the unit roundoff.
+ * approximant r_m, m in {3, 5, 7, 9, 13}, as Al-Mohy and Higham, SIAM J.
+ * Matrix Anal. Appl. 31 (2009) 970-989, Algorithm 3.1 (scipy.linalg.expm's
+ * method) with exact 1-norms: the degree and the number s of squarings come
+ * from d_k = ||M^k||_1^(1/k) rather than ||M||_1 (no overscaling of
+ * non-normal matrices such as stiff ZOH blocks), raised by ell(M, m) when the
+ * backward-error bound of |M| demands it. The backward error is below the
+ * unit roundoff.
  * ------------------------------------------------------------------------ */
+
+/* ell(a, m) of the paper: extra squarings so that the leading backward-error
+ * term |c_{2m+1}| ||(|a|)^(2m+1)||_1 / ||a||_1 stays below u = 2^-53 (v, t:
+ * n doubles each). */
+static int expm_ell(int n, const double *a, int m, double *v, double *t)
+{
+    static const double c_recip[5] = {100800.0, 10059033600.0, 4487938430976000.0,
+                                      5914384781877411840000.0, 113250775606021113483283660800000000.0};
+    double norm = 0.0, pnorm = 0.0, value;
+    int i, j, k;
+    for (j = 0; j < n; ++j) {          /* ||a||_1 and the row vector e' (|a|)^(2m+1) */
+        double col = 0.0;
+        for (i = 0; i < n; ++i) col += fabs(a[i * n + j]);
+        if (col > norm) norm = col;
+        v[j] = 1.0;
+    }
+    for (k = 0; k < 2 * m + 1; ++k) {
+        for (j = 0; j < n; ++j) {
+            t[j] = 0.0;
+            for (i = 0; i < n; ++i) t[j] += v[i] * fabs(a[i * n + j]);
+        }
+        memcpy(v, t, (size_t)n * sizeof(double));
+    }
+    for (j = 0; j < n; ++j)
+        if (v[j] > pnorm) pnorm = v[j];
+    if (pnorm == 0.0) return 0;
+    value = ceil(log2(ldexp(pnorm / (norm * c_recip[m == 13 ? 4 : (m - 3) / 2]), 53)) / (2 * m));
+    return value > 0.0 ? (int)value : 0;
+}
+
+static double norm1_root(int n, const double *a, int k)
+{
+    double norm = 0.0;
+    int i, j;
+    for (j = 0; j < n; ++j) {
+        double col = 0.0;
+        for (i = 0; i < n; ++i) col += fabs(a[i * n + j]);
+        if (col > norm) norm = col;
+    }
+    return pow(norm, 1.0 / k);
+}
 
 int la_expm(int n, const double *M, double *E)
 {
-    static const double theta[5] = {1.495585217958292e-2, 2.539398330063230e-1,
-                                    9.504178996162932e-1, 2.097847961257068e0, 5.371920351148152e0};
+    static const double theta[4] = {1.495585217958292e-2, 2.539398330063230e-1,
+                                    9.504178996162932e-1, 2.097847961257068e0};
     static const double c3[4] = {120.0, 60.0, 12.0, 1.0};
     static const double c5[6] = {30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0};
     static const double c7[8] = {17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0, 56.0, 1.0};
@@ -686,12 +730,12 @@ int la_expm(int n, const double *M, double *E)
                                    960960.0, 16380.0, 182.0, 1.0};
     static const double *coef[4] = {c3, c5, c7, c9};
     size_t nn = (size_t)n * n, i;
-    double *w, *a, *pw[5], *u, *v, *t, norm = 0.0;
-    int *piv, deg = 13, s = 0, k, j, rc = LA_OK;
+    double *w, *a, *pw[5], *u, *v, *t, *vec, d6, d8, eta1, eta3;
+    int *piv, deg = 13, s = 0, k, rc = LA_OK;
 
     if (n < 1 || !M || !E) return LA_EARG;
     if (!all_finite(nn, M)) return LA_EARG;
-    w = dalloc(9 * nn);
+    w = dalloc(9 * nn + 2 * (size_t)n);
     piv = ialloc((size_t)n);
     if (!w || !piv) {
         free(w);
@@ -703,30 +747,49 @@ int la_expm(int n, const double *M, double *E)
     u = w + 6 * nn;
     v = w + 7 * nn;
     t = w + 8 * nn;
+    vec = w + 9 * nn;
 
-    /* Degree and scaling from the 1-norm */
+    /* Degree and scaling (Algorithm 3.1) */
     memcpy(a, M, nn * sizeof(double));
-    for (j = 0; j < n; ++j) {
-        double col = 0.0;
-        for (k = 0; k < n; ++k) col += fabs(a[k * n + j]);
-        if (col > norm) norm = col;
-    }
-    for (k = 0; k < 4; ++k)
-        if (norm <= theta[k]) {
-            deg = 3 + 2 * k;
-            break;
+    identity(n, pw[0]);
+    mul(n, n, n, a, 0, a, 0, pw[1]);
+    mul(n, n, n, pw[1], 0, pw[1], 0, pw[2]);
+    mul(n, n, n, pw[2], 0, pw[1], 0, pw[3]);
+    d6 = norm1_root(n, pw[3], 6);
+    eta1 = norm1_root(n, pw[2], 4);
+    if (d6 > eta1) eta1 = d6;
+    if (eta1 <= theta[0] && expm_ell(n, a, 3, vec, vec + n) == 0) {
+        deg = 3;
+    } else if (eta1 <= theta[1] && expm_ell(n, a, 5, vec, vec + n) == 0) {
+        deg = 5;
+    } else {
+        mul(n, n, n, pw[2], 0, pw[2], 0, pw[4]);
+        d8 = norm1_root(n, pw[4], 8);
+        eta3 = d6 > d8 ? d6 : d8;
+        if (eta3 <= theta[2] && expm_ell(n, a, 7, vec, vec + n) == 0) {
+            deg = 7;
+        } else if (eta3 <= theta[3] && expm_ell(n, a, 9, vec, vec + n) == 0) {
+            deg = 9;
+        } else {
+            double d10, eta5;
+            mul(n, n, n, pw[2], 0, pw[3], 0, t);
+            d10 = norm1_root(n, t, 10);
+            eta5 = d8 > d10 ? d8 : d10;
+            if (eta3 < eta5) eta5 = eta3;
+            if (eta5 > 4.25) s = (int)ceil(log2(eta5 / 4.25));
+            for (i = 0; i < nn; ++i) a[i] = ldexp(M[i], -s);
+            k = expm_ell(n, a, 13, vec, vec + n);
+            s += k;
+            for (i = 0; i < nn; ++i) {
+                a[i] = ldexp(M[i], -s);
+                pw[1][i] = ldexp(pw[1][i], -2 * s);
+                pw[2][i] = ldexp(pw[2][i], -4 * s);
+                pw[3][i] = ldexp(pw[3][i], -6 * s);
+            }
         }
-    if (deg == 13 && norm > theta[4]) {
-        s = (int)ceil(log(norm / theta[4]) / log(2.0));
-        if (ldexp(norm, -s) > theta[4]) ++s;
-        for (i = 0; i < nn; ++i) a[i] = ldexp(a[i], -s);
     }
 
     /* U (odd part) and V (even part) of the numerator: r = (V - U)^-1 (V + U) */
-    identity(n, pw[0]);
-    mul(n, n, n, a, 0, a, 0, pw[1]);
-    if (deg >= 5) mul(n, n, n, pw[1], 0, pw[1], 0, pw[2]);
-    if (deg >= 7) mul(n, n, n, pw[2], 0, pw[1], 0, pw[3]);
     if (deg == 13) {
         for (i = 0; i < nn; ++i) t[i] = c13[13] * pw[3][i] + c13[11] * pw[2][i] + c13[9] * pw[1][i];
         mul(n, n, n, pw[3], 0, t, 0, u);
@@ -738,7 +801,6 @@ int la_expm(int n, const double *M, double *E)
             v[i] += c13[6] * pw[3][i] + c13[4] * pw[2][i] + c13[2] * pw[1][i] + c13[0] * pw[0][i];
     } else {
         const double *c = coef[(deg - 3) / 2];
-        if (deg == 9) mul(n, n, n, pw[2], 0, pw[2], 0, pw[4]);
         memset(u, 0, nn * sizeof(double));
         memset(v, 0, nn * sizeof(double));
         for (k = 0; 2 * k < deg; ++k)
@@ -909,18 +971,23 @@ static int care_sign(int n, double *z, double *p, double *w, int *piv, int *its)
 
 /* DARE stage 2: structure-preserving doubling (w: 9 n^2 doubles, piv: n ints).
  *   W = I + G_k H_k, A_{k+1} = A_k W^-1 A_k, G_{k+1} = G_k + A_k W^-1 G_k A_k',
- *   H_{k+1} = H_k + A_k' H_k W^-1 A_k  ->  H_k -> P. */
+ *   H_{k+1} = H_k + A_k' H_k W^-1 A_k  ->  H_k -> P.
+ * A_k -> 0 like A_c^(2^k): the last step is the one with ||A_k||_F <=
+ * sqrt(eps), after which the increments are below rounding. (The change of
+ * H_k is no test: dominated by the largest entries of P, it can be tiny
+ * while a slow mode has not converged.) LA_ENOSTAB: an iterate overflowed;
+ * LA_ESINGULAR: W singular at step *its. */
 static int dare_sda(int n, const double *a0, const double *g0, const double *q0, double *p, double *w,
                     int *piv, int *its)
 {
     size_t nn = (size_t)n * n, i;
     double *ak = w, *gk = ak + nn, *wk = gk + nn, *y1 = wk + nn, *y2 = y1 + nn, *t = y2 + nn,
-           *an = t + nn, *gn = an + nn, *hn = gn + nn, prev = HUGE_VAL;
+           *an = t + nn, *gn = an + nn, *hn = gn + nn;
     memcpy(ak, a0, nn * sizeof(double));
     memcpy(gk, g0, nn * sizeof(double));
     memcpy(p, q0, nn * sizeof(double));
     for (*its = 1; *its <= MAX_SDA; ++*its) {
-        double delta, hnorm;
+        int last = fro(nn, ak) <= sqrt(DBL_EPSILON);
         mul(n, n, n, gk, 0, p, 0, wk);
         for (i = 0; i < (size_t)n; ++i) wk[i * n + i] += 1.0;
         if (lu_factor(n, wk, piv, 0.0) != LA_OK) return LA_ESINGULAR;
@@ -934,20 +1001,14 @@ static int dare_sda(int n, const double *a0, const double *g0, const double *q0,
         for (i = 0; i < nn; ++i) gn[i] += gk[i];
         mul(n, n, n, p, 0, y1, 0, t);
         mul(n, n, n, ak, 1, t, 0, hn);
-        for (i = 0; i < nn; ++i) {
-            t[i] = hn[i];                              /* the increment H_{k+1} - H_k */
-            hn[i] += p[i];
-        }
+        for (i = 0; i < nn; ++i) hn[i] += p[i];
         symmetrize(n, gn);
         symmetrize(n, hn);
-        if (!all_finite(nn, an) || !all_finite(nn, gn) || !all_finite(nn, hn)) return LA_ENOCONV;
-        hnorm = fro(nn, hn);
-        delta = hnorm > 0.0 ? fro(nn, t) / hnorm : 0.0;
+        if (!all_finite(nn, an) || !all_finite(nn, gn) || !all_finite(nn, hn)) return LA_ENOSTAB;
         memcpy(ak, an, nn * sizeof(double));
         memcpy(gk, gn, nn * sizeof(double));
         memcpy(p, hn, nn * sizeof(double));
-        if (delta <= 1e-13 || (delta <= 1e-6 && delta >= prev)) return LA_OK;
-        prev = delta;
+        if (last) return LA_OK;
     }
     return LA_ENOCONV;
 }
@@ -1084,10 +1145,12 @@ static int riccati(int discrete, int n, int m, const double *A, const double *B,
         if (rc == LA_ESINGULAR)
             FAIL(LA_ENOSTAB, "%s: no stabilizing solution: I + G H singular in the doubling "
                  "iteration at step %d", eq, its);
+        if (rc == LA_ENOSTAB)
+            FAIL(LA_ENOSTAB, "%s: no stabilizing solution: the doubling iteration diverged at step %d "
+                 "((A, B) not stabilizable?)", eq, its);
         if (rc != LA_OK)
-            FAIL(LA_ENOCONV, "%s: doubling iteration did not converge in %d iterations (an "
-                 "unstable mode uncontrollable, or a mode on the unit circle unobservable?)", eq,
-                 its > MAX_SDA ? MAX_SDA : its);
+            FAIL(LA_ENOCONV, "%s: doubling iteration did not converge in %d iterations (a mode on "
+                 "the unit circle uncontrollable or unobservable?)", eq, MAX_SDA);
     }
 
     /* Stage 3: Newton refinement while the residual decreases */

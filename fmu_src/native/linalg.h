@@ -57,8 +57,8 @@ int la_sym_eig(int n, const double *S, double *w);
  * Hessenberg form and Francis double-shift QR (EISPACK balanc/elmhes/hqr). */
 int la_eig(int n, const double *A, double *wr, double *wi);
 
-/* E = exp(M), scaling and squaring with a diagonal Pade approximant of
- * degree 3..13 (Higham 2005). E may alias M. */
+/* E = exp(M): scaling and squaring with a diagonal Pade approximant of
+ * degree 3..13 (Al-Mohy and Higham 2009, as scipy.linalg.expm). E may alias M. */
 int la_expm(int n, const double *M, double *E);
 
 /* The stabilizing solution P (n x n, symmetric) of the continuous algebraic
