@@ -137,6 +137,27 @@ def cmd_ssp(args):
         print(f"wrote {args.out}/result.csv")
 
 
+def cmd_claims(args):
+    from .claims import pair_claims
+
+    summary = pair_claims(args.fmus, args.out, pair=args.pair, flavour=args.flavour,
+                          channel=args.channel, amplitude=args.amplitude, duration=args.duration,
+                          load=parse_at(args.load) if args.load else None)
+    c = summary["claims"]
+    print(f"{summary['pair']} ({args.flavour}): step of output {args.channel} by {args.amplitude:g}")
+    print(f"  eq. 18, max |xi| multiscale / conventional: {c['eq18_integral_ratio']:.2e} -> "
+          f"{'holds' if c['eq18_holds'] else 'does not hold'}")
+    print(f"  overshoot: multiscale {c['overshoot_pct']['multiscale']:.2f} %, conventional "
+          f"{c['overshoot_pct']['conventional']:.2f} % -> "
+          f"{'much less' if c['less_overshoot'] else 'not much less'}")
+    print(f"  load: peak deviation {c['load_peak_deviation']:.4g}, responses differ by "
+          f"{c['load_response_difference']:.1e} of it -> "
+          f"{'the same rejection' if c['same_load_rejection'] else 'different'}")
+    print(f"wrote {args.out}/claims.png, claims.csv, claims.json")
+    if not (c["eq18_holds"] and c["less_overshoot"] and c["same_load_rejection"]):
+        return 3
+
+
 def cmd_crosscheck(args):
     from .crosscheck import write_cross_check
 
@@ -198,6 +219,14 @@ def parser():
     sp.add_argument("--out", help="folder for result.csv")
     sp.set_defaults(func=cmd_ssp)
 
+    cl = sub.add_parser("claims", help="the paper's claims on a pair: multiscale vs conventional")
+    cl.add_argument("--channel", type=int, default=1, help="tracked output that steps (1-based)")
+    cl.add_argument("--amplitude", type=float, default=1e-3, help="step size (default 1e-3)")
+    cl.add_argument("--duration", type=float, default=0.3, help="simulated time in s")
+    cl.add_argument("--load", metavar="N@T", help="load step (default 0.2 at half the duration)")
+    cl.add_argument("--out", default=str(HERE / "artifacts" / "claims"))
+    cl.set_defaults(func=cmd_claims)
+
     cc = sub.add_parser("crosscheck", help="reference results in the FMI cross-check layout")
     cc.add_argument("--out", default=str(HERE / "artifacts" / "cross-check"))
     cc.set_defaults(func=cmd_crosscheck)
@@ -212,11 +241,11 @@ def parser():
 def main(argv=None):
     args = parser().parse_args(argv)
     try:
-        args.func(args)
+        status = args.func(args)
     except (RunError, FileNotFoundError, ValueError, KeyError) as exc:
         print(f"harness: {exc}", file=sys.stderr)
         return 1
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":

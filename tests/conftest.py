@@ -18,3 +18,17 @@ def fmu_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmus")
     build_fmu.build(out, native=True)
     return out
+
+
+SPECS = ROOT / "fmu_src" / "maglev_core" / "specs"
+
+
+@pytest.fixture(scope="session")
+def spec_dir(tmp_path_factory):
+    """The shipped specs' FMUs, both flavours: MaglevX, SixAxis, FlexibleAxis (build_fmu --spec)."""
+    import build_fmu
+
+    out = tmp_path_factory.mktemp("spec_fmus")
+    for name in ("maglev_x", "six_axis", "flexible_axis"):
+        build_fmu.build(out, spec=SPECS / f"{name}.json")
+    return out

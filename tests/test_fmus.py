@@ -18,7 +18,8 @@ import oracle
 from harness import signals as sig
 from harness.fmu import Fmu, FmuError
 from harness.master import Connection, RunError, run
-from harness.scenario import LOOP, Scenario, simulate
+from harness.loop import loop_signals
+from harness.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 NAMES = ("MultiscaleController", "MaglevPlant")
@@ -189,7 +190,7 @@ def test_failure_mid_run_keeps_the_rows_before_it(fmu_dir):
     signals = {("controller", "r"): np.full(n, 1e-3), ("plant", "d"): d}
     with pytest.raises(RunError, match=r"step 100\): plant: fmi2DoStep returned fmi2Error: "
                                        r".*inputs must be finite") as info:
-        run(fmus, list(LOOP), signals, 2e-4, n)
+        run(fmus, list(loop_signals(fmus[0].md, fmus[1].md).connections), signals, 2e-4, n)
     assert len(info.value.partial.table) == 100
     ref = oracle.simulate("multiscale", 1e-3, 100)
     assert rel_err(info.value.partial["plant.x_pos"], ref[:, 0]) < 1e-9

@@ -24,8 +24,8 @@ import scipy.linalg as sl
 from scipy.optimize import linear_sum_assignment
 
 SRC = Path(__file__).resolve().parent.parent / "fmu_src" / "native" / "linalg.c"
-FLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-LA_OK, LA_EARG, LA_ESINGULAR, LA_ENOCONV, LA_ENOSTAB, LA_ERESID = 0, 1, 3, 4, 5, 6
+FLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DINTERNAL="]
+LA_OK, LA_EARG, LA_ESINGULAR, LA_ENOCONV, LA_ENOSTAB, LA_EOVERFLOW = 0, 1, 3, 4, 5, 7
 RICCATI_TOL = 1e-10      # LA_RICCATI_TOL
 GAIN_TOL = 1e-9          # ||K_c - K_py||_F <= GAIN_TOL ||K_py||_F
 ORACLE_TOL = 1e-10       # the oracle's own gain error (estimated) must be below this
@@ -196,6 +196,27 @@ def test_svd_values_match_numpy(la):
         assert rc == LA_OK and np.max(np.abs(s - ref) / ref) <= 1e-12
 
 
+def test_svd_and_sym_eig_of_rank_deficient_matrices(la):
+    """Exact zero singular values: rotations leave columns of denormal norm that must not stall."""
+    A = augmented(A_MAGLEV, B_MAGLEV, CP_MAGLEV)[0]
+    X = np.hstack([-A, np.zeros((3, 1))])            # PBH matrix [0 I - A~, B] with B = 0, embedded
+    rc, s = la.svd_values(np.block([[X, 0 * X], [0 * X, X]]))
+    assert rc == LA_OK and np.allclose(s[:4], [5477.53305] * 2 + [0.99999946] * 2, rtol=1e-6)
+    assert np.all(s[4:] <= 1e-12 * s[0])
+    rng = np.random.default_rng(22)
+    for _ in range(300):
+        m, n = (int(v) for v in rng.integers(1, 13, 2))
+        r = int(rng.integers(0, min(m, n) + 1))
+        M = rng.standard_normal((m, r)) @ rng.standard_normal((r, n))
+        M = np.hstack([M, M]) if rng.random() < 0.5 else np.vstack([M, -M])
+        rc, s = la.svd_values(M)
+        ref = np.linalg.svd(M, compute_uv=False)
+        assert rc == LA_OK and np.max(np.abs(s - ref)) <= 1e-13 * max(M.shape) * max(ref[0], 1e-300)
+        rc, w = la.sym_eig(M @ M.T)
+        ref = np.linalg.eigvalsh(M @ M.T)
+        assert rc == LA_OK and np.max(np.abs(w - ref)) <= 1e-13 * len(M) * max(np.abs(ref).max(), 1e-300)
+
+
 def test_sym_eig_matches_eigvalsh(la):
     rng = np.random.default_rng(14)
     for _ in range(150):
@@ -279,9 +300,35 @@ def test_eig_of_jordan_blocks(la):
         assert np.max(np.abs(z - 2.0)) <= 10 * (np.linalg.cond(V) * 2.2e-16) ** (1 / k)
 
 
+@pytest.mark.parametrize("scale", [1e-200, 1e200])
+def test_extreme_magnitudes(la, scale):
+    """Power-of-2 prescaling: no overflow or underflow inside the iterations."""
+    rng = np.random.default_rng(21)
+    A = rng.standard_normal((8, 8)) * scale
+    rc, wr, wi = la.eig(A)
+    assert rc == LA_OK and _match(wr + 1j * wi, np.linalg.eigvals(A)) <= 1e-12
+    rc, w = la.sym_eig(A + A.T)
+    assert rc == LA_OK and np.max(np.abs(w - np.linalg.eigvalsh(A + A.T))) <= 1e-13 * np.max(np.abs(w))
+    rc, s = la.svd_values(A)
+    assert rc == LA_OK and np.max(np.abs(s / np.linalg.svd(A, compute_uv=False) - 1)) <= 1e-12
+    rc, X = la.solve(A, np.ones((8, 1)))
+    ref = np.linalg.solve(A, np.ones((8, 1)))
+    assert rc == LA_OK and np.max(np.abs(X - ref)) <= 1e-12 * np.max(np.abs(ref))   # (norm overflows)
+    for solve in (la.care, la.dare):          # beyond the range of the products: a refusal, quickly
+        t0 = time.perf_counter()
+        rc = solve(A, A[:, :1], np.eye(8) * scale, np.eye(1))[0]
+        assert time.perf_counter() - t0 < 1.0 and (rc != LA_OK or scale < 1)
+
+
 # ---------------------------------------------------------------------------
 # Matrix exponential
 # ---------------------------------------------------------------------------
+
+def test_expm_refuses_overflow(la):
+    rc, E = la.expm(np.array([[800.0, 1.0], [0.0, 1.0]]))
+    assert rc == LA_EOVERFLOW and np.all(E == 0)
+    assert la.expm(np.array([[np.inf]]))[0] == LA_EARG
+
 
 def _expm_ld(M):
     """exp(M) in long double: scaled to norm <= 1/8, 30 Taylor terms, squared back."""

@@ -111,18 +111,40 @@ def sorted_eigs(values):
     return sorted((complex(v) for v in values), key=lambda z: (z.real, z.imag))
 
 
-def _uncontrollable_modes(A, B, discrete=False):
-    """Unstable eigenvalues of ``A`` (Re >= 0, or |z| >= 1) that fail the PBH test with ``B``."""
+def _uncontrollable_modes(A, B, discrete=False, on_axis=False):
+    """Eigenvalues of ``A`` that fail the PBH test with ``B``: the unstable ones (Re >= 0, or
+    |z| >= 1), or with ``on_axis`` those on the imaginary axis (|z| = 1)."""
     n = A.shape[0]
     scale = max(1.0, np.abs(A).max(), np.abs(B).max())
     bad = []
     for lam in sorted_eigs(np.linalg.eigvals(A)):
-        if (abs(lam) < 1.0 - RTOL) if discrete else (lam.real < -RTOL * scale):
+        if on_axis:     # the axis test scales with A alone: B (then Q) may be huge
+            skip = (abs(abs(lam) - 1.0) > RTOL if discrete
+                    else abs(lam.real) > RTOL * max(1.0, np.abs(A).max()))
+        else:
+            skip = (abs(lam) < 1.0 - RTOL) if discrete else (lam.real < -RTOL * scale)
+        if skip:
             continue
-        s = np.linalg.svd(np.hstack([lam * np.eye(n) - A, B]), compute_uv=False)
+        M = np.hstack([lam * np.eye(n) - A, B])
+        if on_axis:     # unit columns: a badly scaled Q (2e6 .. 1e14) must not look rank deficient
+            norms = np.linalg.norm(M, axis=0)
+            M = M / np.where(norms > 0, norms, 1.0)
+        s = np.linalg.svd(M, compute_uv=False)
         if s[-1] <= 1e-9 * s[0]:
             bad.append(lam)
     return bad
+
+
+def _check_detectable(A, Q, discrete, name):
+    """Refuse a mode on the imaginary axis that ``Q`` does not see (PBH on (A', Q)): the
+    Riccati equation then has no stabilizing solution, e.g. an integral weighted zero."""
+    bad = _uncontrollable_modes(A.T, Q, discrete, on_axis=True)
+    if bad:
+        modes = ", ".join(eig_text(lam) for lam in bad)
+        raise DesignError(f"(Q, {name}): unobservable mode(s) on the imaginary axis at {modes}: "
+                          "the Riccati equation has no stabilizing solution; is the weight of an "
+                          "integral (or of an undamped mode) zero? Without it the design has no "
+                          "integral action")
 
 
 def _no_margin(detail):
@@ -205,6 +227,7 @@ def lqr_pi(A, B, Cp, Q, R):
         modes = ", ".join(eig_text(lam) for lam in bad)
         raise DesignError(f"(A~, B~): not stabilizable, uncontrollable mode(s) at {modes}")
     N_x, N_u = feedforward(A, B, Cp)
+    _check_detectable(At, Q, False, "A~")
 
     # Compute: Riccati solution and gain
     try:
@@ -264,6 +287,7 @@ def dlqr_pi(A, B, Cp, Q, R, Ts):
     if bad:
         modes = ", ".join(eig_text(lam) for lam in bad)
         raise DesignError(f"(A~d, B~d): not stabilizable, uncontrollable mode(s) at {modes}")
+    _check_detectable(Atd, Q, True, "A~d")
 
     # Compute: Riccati solution and gain
     try:

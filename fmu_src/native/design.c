@@ -110,19 +110,21 @@ done:
     return ok;
 }
 
-/* The unstable eigenvalues of A (n x n; Re >= 0, or |z| >= 1) failing the PBH test with
- * B (n x m), listed into `modes`; returns their count, or -1 on failure. */
+/* The eigenvalues of A (n x n) failing the PBH test with B (n x m), listed into `modes`
+ * (design.py's _uncontrollable_modes): the unstable ones (Re >= 0, or |z| >= 1), or with
+ * on_axis those on the imaginary axis (|z| = 1). Returns their count, or -1 on failure. */
 static int uncontrollable(int n, int m, const double *A, const double *B, int discrete,
-                          char *modes, size_t len)
+                          int on_axis, char *modes, size_t len)
 {
     int k, i, j, bad = 0, cols = 2 * (n + m);
-    double scale = 1.0, *wr, *wi, *E, *s;
+    double scale = 1.0, scale_a, *wr, *wi, *E, *s;
     wr = (double *)malloc(sizeof(double) * (size_t)(2 * n + 4 * n * (n + m) + 2 * n));
     if (!wr) return -1;
     wi = wr + n;
     E = wi + n;                    /* real embedding of the complex [lam I - A, B], 2n x 2(n+m) */
     s = E + 4 * n * (n + m);
     if (maxabs(n * n, A) > scale) scale = maxabs(n * n, A);
+    scale_a = scale;                 /* the axis test scales with A alone: B (then Q) may be huge */
     if (maxabs(n * m, B) > scale) scale = maxabs(n * m, B);
     if (la_eig(n, A, wr, wi) != LA_OK) {
         free(wr);
@@ -132,7 +134,9 @@ static int uncontrollable(int n, int m, const double *A, const double *B, int di
     modes[0] = '\0';
     for (k = 0; k < n; ++k) {
         double re = wr[k], im = wi[k];
-        if (discrete ? (hypot(re, im) < 1.0 - RTOL) : (re < -RTOL * scale)) continue;
+        int skip = on_axis ? (discrete ? fabs(hypot(re, im) - 1.0) > RTOL : fabs(re) > RTOL * scale_a)
+                           : (discrete ? hypot(re, im) < 1.0 - RTOL : re < -RTOL * scale);
+        if (skip) continue;
         for (i = 0; i < n; ++i) {
             for (j = 0; j < n + m; ++j) {
                 double x = j < n ? ((i == j ? re : 0.0) - A[i * n + j]) : B[i * m + (j - n)];
@@ -143,6 +147,17 @@ static int uncontrollable(int n, int m, const double *A, const double *B, int di
                 E[(n + i) * cols + (n + m) + j] = x;
             }
         }
+        if (on_axis)   /* unit columns: a badly scaled Q (2e6 .. 1e14) must not look rank deficient */
+            for (j = 0; j < n + m; ++j) {
+                double norm = 0.0;
+                for (i = 0; i < n; ++i)
+                    norm = hypot(norm, hypot(E[i * cols + j], E[(n + i) * cols + j]));
+                if (norm > 0)
+                    for (i = 0; i < 2 * n; ++i) {
+                        E[i * cols + j] /= norm;
+                        E[i * cols + (n + m) + j] /= norm;
+                    }
+            }
         if (la_svd_values(2 * n, cols, E, s) != LA_OK) {
             free(wr);
             return -1;
@@ -265,7 +280,7 @@ int pi_design(int n, int r, int p, const double *A, const double *B, const doubl
         for (j = 0; j < n; ++j) At[(n + i) * N + j] = discrete ? Ts * Cp[i * n + j] : Cp[i * n + j];
         if (discrete) At[(n + i) * N + n + i] = 1.0;
     }
-    count = uncontrollable(N, r, At, Bt, discrete, modes, sizeof modes);
+    count = uncontrollable(N, r, At, Bt, discrete, 0, modes, sizeof modes);
     if (count < 0) {
         snprintf(why, len, "(A~, B~): the eigenvalues could not be computed");
         goto done;
@@ -276,6 +291,18 @@ int pi_design(int n, int r, int p, const double *A, const double *B, const doubl
         goto done;
     }
     if (!discrete && !feedforward(n, r, p, A, B, Cp, out->N_x, out->N_u, why, len)) goto done;
+    /* (Q, A~) detectable on the imaginary axis (design.py's _check_detectable): PBH on (A~', Q) */
+    for (i = 0; i < N; ++i)
+        for (j = 0; j < N; ++j) Acl[j * N + i] = At[i * N + j];
+    count = uncontrollable(N, N, Acl, Q, discrete, 1, modes, sizeof modes);
+    if (count != 0) {
+        if (count < 0) snprintf(why, len, "(Q, A~): the eigenvalues could not be computed");
+        else snprintf(why, len, "(Q, A~%s): unobservable mode(s) on the imaginary axis at %s: the "
+                      "Riccati equation has no stabilizing solution; is the weight of an integral "
+                      "(or of an undamped mode) zero? Without it the design has no integral action",
+                      discrete ? "d" : "", modes);
+        goto done;
+    }
 
     /* Compute: the Riccati solution and the gain */
     if (discrete) {

@@ -4,10 +4,12 @@
 #ifndef INTERNAL_H
 #define INTERNAL_H
 
+#ifndef INTERNAL           /* a test that calls them builds with -DINTERNAL= */
 #if defined(__GNUC__) && !defined(_WIN32)
 #define INTERNAL __attribute__((visibility("hidden")))
 #else
 #define INTERNAL
+#endif
 #endif
 
 #endif

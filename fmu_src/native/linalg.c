@@ -24,20 +24,29 @@
  *    subspace is not a graph.
  *    DARE: the structure-preserving doubling algorithm (SDA; Chu, Fan and Lin
  *    2005), which needs no inverse of A (sampled augmented plants may have a
- *    singular A) and converges quadratically.
+ *    singular A) and converges quadratically; it stops when A_k -> 0.
  * 3. Newton refinement in correction form (Kleinman for the CARE, Hewer for
  *    the DARE): A_c' dP + dP A_c = -Res(P), resp. A_c' dP A_c - dP = -Res(P),
  *    the Lyapunov/Stein equation solved exactly through its n^2 x n^2
- *    Kronecker form by LU (hence n <= 24), repeated while the residual still
- *    decreases. Newton's method is self-correcting, so the accuracy of the
- *    result is that of the residual evaluation, not that of stage 2.
+ *    Kronecker form by LU (hence n <= LA_RICCATI_MAX_N = 24), while the
+ *    residual still decreases (at most 30 steps; the best P is kept).
+ *    Newton's method is self-correcting, so the accuracy of the result is that
+ *    of the residual evaluation, not that of stage 2. The DARE residual and
+ *    Stein operator are evaluated in delta form (A = I + D): with fast
+ *    sampling, A'PA - P in plain form would cancel away log10(1/Ts) digits.
  *
  * A result is accepted only if it is finite, the closed loop A - B K is
- * stable (la_eig: max Re < 0, resp. max |z| < 1, with a rounding margin) and
- * the relative residual (linalg.h) is at most LA_RICCATI_TOL. Otherwise the
- * function returns a nonzero code and a reason:
+ * stable (la_eig: max Re s < 0, resp. max |z| < 1, by more than the rounding
+ * level of the eigenvalues, 10 n eps times the spectral radius of A - B K,
+ * resp. of A - I - B K) and the relative residual (linalg.h) is at most
+ * LA_RICCATI_TOL = 1e-10. Otherwise the function returns a nonzero code and a
+ * reason:
  *   "CARE: no stabilizing solution: ...", "CARE: ... did not converge in N
  *   iterations ...", "CARE: residual X above tolerance Y", "CARE: <argument>".
+ * The residual is a backward error: the error of P is about it times the
+ * condition number of the equation. For problems whose closed-loop poles span
+ * some 9 decades or more the residual cannot be brought below ~1e-10 in double
+ * precision, and they are refused.
  */
 #include "linalg.h"
 
@@ -76,6 +85,17 @@ static double max_abs(size_t count, const double *a)
     for (i = 0; i < count; ++i)
         if (fabs(a[i]) > big) big = fabs(a[i]);
     return big;
+}
+
+/* The power of 2 nearest to 1/max|a_ij| (1 for a zero matrix): scaling by it
+ * is exact and keeps the iterations clear of overflow and underflow. */
+static double pow2_scale(size_t count, const double *a)
+{
+    int e;
+    double big = max_abs(count, a);
+    if (big == 0.0) return 1.0;
+    frexp(big, &e);
+    return ldexp(1.0, -e);
 }
 
 /* Frobenius (2-) norm, scaled against overflow. */
@@ -322,7 +342,9 @@ done:
  * orthogonal to sqrt(length)*eps; the singular values are their norms. The
  * rotations act on columns only, so small singular values keep a relative
  * accuracy independent of the largest one (for well-conditioned column
- * scalings).
+ * scalings). A column whose squared norm underflows (below DBL_MIN, i.e.
+ * norm < 1e-154 of the largest entry) is zero to working accuracy and is
+ * not rotated (its orthogonality test could never pass).
  * ------------------------------------------------------------------------ */
 
 int la_svd_values(int m, int n, const double *A, double *s)
@@ -350,7 +372,8 @@ int la_svd_values(int m, int n, const double *A, double *s)
                     beta += y[i] * y[i];
                     gamma += x[i] * y[i];
                 }
-                if (fabs(gamma) <= tol * sqrt(alpha) * sqrt(beta)) continue;
+                if (alpha < DBL_MIN || beta < DBL_MIN || fabs(gamma) <= tol * sqrt(alpha) * sqrt(beta))
+                    continue;
                 rotated = 1;
                 zeta = (beta - alpha) / (2.0 * gamma);
                 t = (zeta >= 0.0 ? 1.0 : -1.0) / (fabs(zeta) + hypot(1.0, zeta));
@@ -375,15 +398,16 @@ int la_svd_values(int m, int n, const double *A, double *s)
 }
 
 /* ------------------------------------------------------------------------
- * Symmetric eigenvalues: cyclic Jacobi. An off-diagonal entry is rotated to
- * zero unless |a_pq| <= eps*sqrt(|a_pp a_qq|) (then it is dropped: relative
- * accuracy of the diagonal); convergence is quadratic.
+ * Symmetric eigenvalues: cyclic Jacobi on S scaled by a power of 2 to
+ * max|s_ij| ~ 1. An off-diagonal entry is rotated to zero unless
+ * |a_pq| <= eps*sqrt(|a_pp a_qq|) (then it is dropped: relative accuracy of
+ * the diagonal) or |a_pq| < DBL_MIN (underflow); convergence is quadratic.
  * ------------------------------------------------------------------------ */
 
 int la_sym_eig(int n, const double *S, double *w)
 {
     int i, j, p, q, r, sweep, rotated = 1;
-    double *a;
+    double *a, scale;
     if (n < 1 || !S || !w) return LA_EARG;
     if (!(a = dalloc((size_t)n * n))) return LA_ENOMEM;
     for (i = 0; i < n; ++i)
@@ -392,13 +416,16 @@ int la_sym_eig(int n, const double *S, double *w)
         free(a);
         return LA_EARG;
     }
+    scale = pow2_scale((size_t)n * n, a);
+    for (i = 0; i < n * n; ++i) a[i] *= scale;
     for (sweep = 0; sweep < MAX_SWEEPS && rotated; ++sweep) {
         rotated = 0;
         for (p = 0; p < n - 1; ++p)
             for (q = p + 1; q < n; ++q) {
                 double apq = a[p * n + q], theta, t, c, s;
                 if (apq == 0.0) continue;
-                if (fabs(apq) <= DBL_EPSILON * sqrt(fabs(a[p * n + p]) * fabs(a[q * n + q]))) {
+                if (fabs(apq) < DBL_MIN ||
+                    fabs(apq) <= DBL_EPSILON * sqrt(fabs(a[p * n + p])) * sqrt(fabs(a[q * n + q]))) {
                     a[p * n + q] = a[q * n + p] = 0.0;
                     continue;
                 }
@@ -420,7 +447,7 @@ int la_sym_eig(int n, const double *S, double *w)
                 }
             }
     }
-    for (i = 0; i < n; ++i) w[i] = a[i * n + i];
+    for (i = 0; i < n; ++i) w[i] = a[i * n + i] / scale;
     free(a);
     if (rotated) return LA_ENOCONV;
     for (i = 1; i < n; ++i) {   /* insertion sort, ascending */
@@ -450,7 +477,7 @@ static void balance(int n, double *a, double *d)
                     c += fabs(a[j * n + i]);
                     r += fabs(a[i * n + j]);
                 }
-            if (c == 0.0 || r == 0.0) continue;
+            if (c == 0.0 || r == 0.0 || !(c + r <= DBL_MAX)) continue;   /* (overflow: no loop) */
             s = c + r;
             g = r / 2.0;
             while (c < g) {
@@ -473,10 +500,10 @@ static void balance(int n, double *a, double *d)
 }
 
 /* ------------------------------------------------------------------------
- * General eigenvalues: balance, reduce to upper Hessenberg form by
- * stabilized elementary similarity transformations (EISPACK elmhes), then
- * Francis double-shift QR with exceptional shifts every 10 steps (EISPACK
- * hqr). a (n x n) is destroyed.
+ * General eigenvalues: scale by a power of 2 to max|a_ij| ~ 1, balance,
+ * reduce to upper Hessenberg form by stabilized elementary similarity
+ * transformations (EISPACK elmhes), then Francis double-shift QR with
+ * exceptional shifts every 10 steps (EISPACK hqr).
  * ------------------------------------------------------------------------ */
 
 static void elmhes(int n, double *a)
@@ -645,18 +672,23 @@ static int hqr(int n, double *a, double *wr, double *wi)
 
 int la_eig(int n, const double *A, double *wr, double *wi)
 {
-    double *a, *d;
-    int rc;
+    double *a, *d, scale;
+    int rc, i;
     if (n < 1 || !A || !wr || !wi) return LA_EARG;
     if (!all_finite((size_t)n * n, A)) return LA_EARG;
     a = dalloc((size_t)n * n);
     d = dalloc((size_t)n);
     rc = LA_ENOMEM;
     if (a && d) {
-        memcpy(a, A, (size_t)n * n * sizeof(double));
+        scale = pow2_scale((size_t)n * n, A);
+        for (i = 0; i < n * n; ++i) a[i] = A[i] * scale;
         balance(n, a, d);
         elmhes(n, a);
         rc = hqr(n, a, wr, wi);
+        for (i = 0; i < n; ++i) {
+            wr[i] /= scale;
+            wi[i] /= scale;
+        }
     }
     free(a);
     free(d);
@@ -814,6 +846,10 @@ int la_expm(int n, const double *M, double *E)
         u[i] = v[i] - t[i];                             /* u = V - U */
         v[i] += t[i];                                   /* v = V + U */
     }
+    if (!all_finite(nn, u) || !all_finite(nn, v)) {
+        rc = LA_EOVERFLOW;
+        goto done;
+    }
     if ((rc = lu_factor(n, u, piv, NEGLIGIBLE(n))) != LA_OK) goto done;
     lu_solve(n, u, piv, n, v);
 
@@ -821,6 +857,10 @@ int la_expm(int n, const double *M, double *E)
     for (k = 0; k < s; ++k) {
         mul(n, n, n, v, 0, v, 0, t);
         memcpy(v, t, nn * sizeof(double));
+    }
+    if (!all_finite(nn, v)) {
+        rc = LA_EOVERFLOW;
+        goto done;
     }
     memcpy(E, v, nn * sizeof(double));
 done:
@@ -1024,7 +1064,7 @@ static int riccati(int discrete, int n, int m, const double *A, const double *B,
                    const double *R, double *P, double *K, double *resid, char *why, size_t len)
 {
     const char *eq = discrete ? "DARE" : "CARE";
-    size_t nn = (size_t)n * n, nm = (size_t)n * m, mm = (size_t)m * m, n2 = 4 * nn, nrw, i;
+    size_t nn = (size_t)n * n, nm = (size_t)n * m, mm = (size_t)m * m, nh = 4 * nn, nrw, i;
     double *w = NULL, *e, *as, *bs, *qs, *rs, *gs, *h, *p, *pbest, *res, *k, *ac, *rw, *L;
     double *wr = NULL, *wi = NULL, rel, best, worst = 0.0, radius = 0.0, qmax, rmax;
     int *piv = NULL, rc = LA_OK, its = 0, j, stall = 0;
@@ -1046,11 +1086,11 @@ static int riccati(int discrete, int n, int m, const double *A, const double *B,
     for (i = 0; i < mm; ++i)
         if (fabs(R[i] - R[(i % m) * m + i / m]) > 1e-10 * rmax) FAIL(LA_EARG, "%s: R is not symmetric", eq);
 
-    /* Allocate: e, 7 n x n, 2 n x m, m x m, the 2n x 2n h, the workspace rw
+    /* Allocate: e, 7 n x n, 2 n x m, m x m (rs: R symmetrized), the 2n x 2n h, the workspace rw
      * (residual: 3 nn + 2 nm + 2 mm; stage 2: 12 nn), the n^2 x n^2 Kronecker
      * matrix; pivots for the largest LU (n^2, 2n or m) */
     nrw = 12 * nn + 2 * nm + 2 * mm;   /* >= 3 nn + 2 nm + 2 mm */
-    w = dalloc(n + 7 * nn + 2 * nm + mm + n2 + nrw + nn * nn);
+    w = dalloc(n + 7 * nn + 2 * nm + mm + nh + nrw + nn * nn);
     piv = ialloc(nn + 2 * (size_t)n + m);
     wr = dalloc(2 * (size_t)n + m);
     wi = dalloc(2 * (size_t)n + m);
@@ -1067,14 +1107,14 @@ static int riccati(int discrete, int n, int m, const double *A, const double *B,
     k = bs + nm;
     rs = k + nm;
     h = rs + mm;
-    rw = h + n2;
+    rw = h + nh;
     L = rw + nrw;
     orig.n = scaled.n = n;
     orig.m = scaled.m = m;
     orig.a = A;
     orig.b = B;
     orig.q = Q;
-    orig.r = R;
+    orig.r = rs;
 
     /* R positive definite, G = B R^-1 B' (in gs) */
     if ((rc = la_sym_eig(m, R, wr)) != LA_OK) FAIL(rc, "%s: eigenvalues of R did not converge", eq);

@@ -15,6 +15,8 @@
 
 #include <stdlib.h>
 
+#include "internal.h"
+
 enum {
     LA_OK = 0,
     LA_EARG = 1,       /* bad dimension, NULL pointer or non-finite entry */
@@ -22,7 +24,8 @@ enum {
     LA_ESINGULAR = 3,  /* singular (negligible pivot) or rank deficient */
     LA_ENOCONV = 4,    /* an iteration did not converge within its bound */
     LA_ENOSTAB = 5,    /* Riccati: no stabilizing solution */
-    LA_ERESID = 6      /* Riccati: residual above LA_RICCATI_TOL */
+    LA_ERESID = 6,     /* Riccati: residual above LA_RICCATI_TOL */
+    LA_EOVERFLOW = 7   /* la_expm: the result overflows */
 };
 
 /* Largest state and input dimensions of la_care / la_dare (the Newton
@@ -33,33 +36,34 @@ enum {
 
 /* A X = B for the n x n matrix A; X (n x nrhs) holds B on entry. LU with
  * partial pivoting; LA_ESINGULAR if a pivot is below n*eps*max|a_ij|. */
-int la_solve(int n, int nrhs, const double *A, double *X);
+INTERNAL int la_solve(int n, int nrhs, const double *A, double *X);
 
 /* Ainv = A^-1 (same method and failure as la_solve). Ainv may alias A. */
-int la_inverse(int n, const double *A, double *Ainv);
+INTERNAL int la_inverse(int n, const double *A, double *Ainv);
 
 /* X (n x nrhs) from the m x n matrix A and B (m x nrhs), Householder QR:
  * m >= n: the least-squares solution of min ||A X - B||_F;
  * m <  n: the minimum-norm solution of A X = B (= pinv(A) B).
  * LA_ESINGULAR if A is rank deficient (|R_kk| <= max(m,n)*eps*||A||_F). */
-int la_lstsq(int m, int n, int nrhs, const double *A, const double *B, double *X);
+INTERNAL int la_lstsq(int m, int n, int nrhs, const double *A, const double *B, double *X);
 
 /* The min(m, n) singular values of A, descending (one-sided Jacobi). */
-int la_svd_values(int m, int n, const double *A, double *s);
+INTERNAL int la_svd_values(int m, int n, const double *A, double *s);
 
 /* The eigenvalues of the symmetric n x n matrix S, ascending (cyclic
  * Jacobi; only the upper triangle is read). */
-int la_sym_eig(int n, const double *S, double *w);
+INTERNAL int la_sym_eig(int n, const double *S, double *w);
 
 /* The eigenvalues wr + i wi of a general real n x n matrix, in no
  * particular order; complex pairs are adjacent (positive imaginary part
  * first) and real eigenvalues have wi exactly 0. Balancing, elimination to
  * Hessenberg form and Francis double-shift QR (EISPACK balanc/elmhes/hqr). */
-int la_eig(int n, const double *A, double *wr, double *wi);
+INTERNAL int la_eig(int n, const double *A, double *wr, double *wi);
 
 /* E = exp(M): scaling and squaring with a diagonal Pade approximant of
- * degree 3..13 (Al-Mohy and Higham 2009, as scipy.linalg.expm). E may alias M. */
-int la_expm(int n, const double *M, double *E);
+ * degree 3..13 (Al-Mohy and Higham 2009, as scipy.linalg.expm). E may alias
+ * M; it is not written if the result overflows (LA_EOVERFLOW). */
+INTERNAL int la_expm(int n, const double *M, double *E);
 
 /* The stabilizing solution P (n x n, symmetric) of the continuous algebraic
  * Riccati equation
@@ -70,7 +74,7 @@ int la_expm(int n, const double *M, double *E);
  * computed:
  *     ||A'P + PA - PGP + Q||_F / (||Q||_F + 2||A'P||_F + ||PGP||_F),  G = B R^-1 B'.
  * P and K are written only on success. 1 <= n, m <= LA_RICCATI_MAX_N. */
-int la_care(int n, int m, const double *A, const double *B, const double *Q, const double *R,
+INTERNAL int la_care(int n, int m, const double *A, const double *B, const double *Q, const double *R,
             double *P, double *K, double *resid, char *why, size_t len);
 
 /* The stabilizing solution P of the discrete algebraic Riccati equation
@@ -79,7 +83,7 @@ int la_care(int n, int m, const double *A, const double *B, const double *Q, con
  * eigenvalues inside the unit circle. resid: the relative residual
  *     ||A'PA - A'PB K - P + Q||_F / (||Q||_F + ||P||_F + ||A'PA||_F + ||A'PB K||_F).
  * Otherwise as la_care. */
-int la_dare(int n, int m, const double *A, const double *B, const double *Q, const double *R,
+INTERNAL int la_dare(int n, int m, const double *A, const double *B, const double *Q, const double *R,
             double *P, double *K, double *resid, char *why, size_t len);
 
 #endif
