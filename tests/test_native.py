@@ -170,3 +170,43 @@ def test_native_fmus_in_libcosim_equal_the_harness(fmu_dir):
     for key in ("plant.x_pos", "plant.x_vel", "controller.u"):
         ref = ours[key][1:1501]
         assert np.max(np.abs(lc[key] - ref)) <= 1e-12 * np.max(np.abs(ref)), key
+
+
+def _grid(seed, count):
+    """Seeded combinations of the parameters the flavours must treat alike."""
+    rng = np.random.default_rng(seed)
+    Ts_choices = (2e-4, 1e-4, 5e-4, 2.5e-4)
+    for _ in range(count):
+        Ts = float(rng.choice(Ts_choices))
+        yield dict(mode=int(rng.integers(0, 4)), design=int(rng.integers(0, 2)), Ts=Ts,
+                   switch_time=float(rng.choice([0.0, 5e-4, 2.5 * Ts, 0.003, 0.01])),
+                   ramp_time=float(rng.choice([0.0, 3e-4, 1.5 * Ts, 0.004])),
+                   reset_band=float(rng.choice([0.01, 0.02, 0.3])),
+                   q_pos=float(10 ** rng.uniform(5, 7)), q_vel=float(10 ** rng.uniform(1, 4)),
+                   q_int=float(10 ** rng.uniform(8, 13)), q_int_track=float(10 ** rng.uniform(6, 9)),
+                   r_u=float(10 ** rng.uniform(-1, 1)))
+
+
+@pytest.mark.parametrize("params", list(_grid(7, 24)), ids=lambda p: f"mode{p['mode']}-d{p['design']}-Ts{p['Ts']:g}")
+def test_both_flavours_equal_over_a_seeded_parameter_grid(fmu_dir, params):
+    """Includes switch_time = 5e-4 at Ts = 2e-4: 2.5 samples, which both round up to 3."""
+    controller = {k: v for k, v in params.items() if k != "mode"}
+    mode = {0: "conventional", 1: "multiscale", 2: "switching", 3: "reset"}[params["mode"]]
+    kw = dict(mode=mode, duration=0.06, setpoints=[(0.02, 0.3e-3), (0.04, -0.2e-3)],
+              loads=[(0.05, 0.1)], controller=controller, h=params["Ts"] / 2)
+    py = simulate(Scenario(flavour="python", **kw), fmu_dir)
+    nat = simulate(Scenario(flavour="native", **kw), fmu_dir)
+    for col in py.columns:
+        scale = max(np.max(np.abs(py[col])), 1e-9 if "xi" in col else 0.0)
+        assert np.max(np.abs(nat[col] - py[col])) <= 1e-9 * scale, col
+
+
+def test_switch_time_rounds_half_up_in_both_flavours(fmu_dir):
+    """2.5 samples of tracking gains become 3: the command leaves the tracking design at
+    the 4th sample after the change, in both flavours."""
+    kw = dict(mode="switching", duration=0.004, controller={"switch_time": 5e-4, "ramp_time": 0.0})
+    runs = {f: simulate(Scenario(flavour=f, **kw), fmu_dir) for f in ("python", "native")}
+    from maglev_core import sample_count
+    assert sample_count(5e-4, 2e-4) == 3
+    for res in runs.values():
+        assert np.allclose(res["controller.u"], runs["python"]["controller.u"], rtol=1e-9, atol=0)

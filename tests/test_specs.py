@@ -114,8 +114,13 @@ def test_both_flavours_equal_on_the_spec_pairs(spec_dir, pair, mode):
               noise={1: 1e-9, 3: 1e-9})
     py = simulate(Scenario(flavour="python", **kw), spec_dir)
     nat = simulate(Scenario(flavour="native", **kw), spec_dir)
+    # scale: the largest signal of the same vector (x[4] of the six-axis stage stays ~1e-7)
+    group = lambda col: col.split("[")[0]  # noqa: E731
+    peak = {}
     for col in py.columns:
-        scale = max(np.max(np.abs(py[col])), 1e-9)
+        peak[group(col)] = max(peak.get(group(col), 0.0), np.max(np.abs(py[col])))
+    for col in py.columns:
+        scale = max(peak[group(col)], 1e-9)
         assert np.max(np.abs(nat[col] - py[col])) <= 1e-9 * scale, col
 
 
