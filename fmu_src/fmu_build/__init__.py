@@ -87,7 +87,7 @@ def build(out_dir, native=False, spec=None, win64=None):
     from .ssp import write_ssp
 
     native = native or spec is not None
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     built, pairs = [], {}
     with tempfile.TemporaryDirectory(prefix="build_fmu_") as tmp:
