@@ -14,11 +14,12 @@ error-status message and returns fmi2Error from that call. Once failed, an
 instance stays failed: every later ``do_step`` repeats the reason.
 """
 
+import json
 import math
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
-from pythonfmu import Integer, Real
+from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
 
 from maglev_core import SampleClock
@@ -78,7 +79,7 @@ class TableSlave(Fmi2Slave):
         self.initialized = False
         self.values = [NAN if v.start is None else v.start for v in iface.variables]
         for vr, var in enumerate(iface.variables):
-            cls = Real if var.type == "Real" else Integer
+            cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[var.type]
             self.register_variable(cls(var.name, causality=_CAUSALITY[var.causality],
                                        variability=_VARIABILITY[var.variability],
                                        initial=_initial(var), description=var.description,
@@ -87,6 +88,8 @@ class TableSlave(Fmi2Slave):
         variables = iface.variables
         self._reals = {vr for vr, v in enumerate(variables) if v.type == "Real"}
         self._integers = {vr for vr, v in enumerate(variables) if v.type == "Integer"}
+        self._booleans = {vr for vr, v in enumerate(variables) if v.type == "Boolean"}
+        self._strings = {vr for vr, v in enumerate(variables) if v.type == "String"}
         self._fixed = {vr for vr, v in enumerate(variables) if v.causality == "parameter"}
         self._computed = {vr for vr, v in enumerate(variables)
                           if v.causality in ("output", "calculatedParameter")}
@@ -110,6 +113,25 @@ class TableSlave(Fmi2Slave):
             self.refuse(f"fmi2GetInteger: {bad} is not the value reference of an Integer")
             return [0] * len(vrs)
         return [int(self.values[vr]) for vr in vrs]
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, self._booleans, "fmi2GetBoolean", "a Boolean", bool, False)
+
+    def get_string(self, vrs):
+        return self._get(vrs, self._strings, "fmi2GetString", "a String", str, "")
+
+    def _get(self, vrs, kind_vrs, function, kind, convert, blank):
+        if not kind_vrs.issuperset(vrs):
+            bad = next(vr for vr in vrs if vr not in kind_vrs)
+            self.refuse(f"{function}: {bad} is not the value reference of {kind}")
+            return [blank] * len(vrs)
+        return [convert(self.values[vr]) for vr in vrs]
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, self._booleans, "fmi2SetBoolean", "a Boolean", bool)
+
+    def set_string(self, vrs, values):
+        self._set(vrs, values, self._strings, "fmi2SetString", "a String", str)
 
     def set_real(self, vrs, values):
         if self._inputs_real.issuperset(vrs):        # the per-step path: inputs only
@@ -149,21 +171,51 @@ class TableSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         try:
-            values = state["values"]
-            if len(values) != len(self.values):
-                raise ValueError(f"{len(values)} values for {len(self.values)} variables")
-            self.values = list(values)
-            self.failure, self.t_next = state["failure"], state["t_next"]
-            self.initialized = state["initialized"]
-            self.restore_internal(state["internal"])
+            restored = self._checked_state(state)
         except Exception as exc:  # an escaping exception would be fmi2Fatal
-            self.fail(f"fmi2SetFMUstate: not a state of this FMU ({exc!r})")
+            self.refuse(f"fmi2SetFMUstate: not a valid state of this FMU: {exc}")
+            return
+        for key, value in restored.items():
+            setattr(self, key, value)
+
+    def _checked_state(self, state):
+        """The attributes a state sets, each checked (nothing is set before all are valid)."""
+        keys = {"values", "failure", "t_next", "initialized", "internal"}
+        if not isinstance(state, dict) or set(state) != keys:
+            raise ValueError(f"expected the keys {sorted(keys)}")
+        values, variables = state["values"], self.INTERFACE.variables
+        if not isinstance(values, list) or len(values) != len(variables):
+            raise ValueError(f"expected {len(variables)} values")
+        for value, var in zip(values, variables):
+            kinds = (int, float) if var.type == "Real" else (int,)
+            if isinstance(value, bool) or not isinstance(value, kinds):
+                raise ValueError(f"{var.name}: not a {var.type}")
+        t_next, failure, initialized = state["t_next"], state["failure"], state["initialized"]
+        if not (t_next is None or (isinstance(t_next, (int, float)) and math.isfinite(t_next))):
+            raise ValueError("t_next: not a finite time")
+        if not (failure is None or isinstance(failure, str)) or not isinstance(initialized, bool):
+            raise ValueError("failure or initialized: of the wrong type")
+        if initialized == (state["internal"] is None):
+            raise ValueError("internal: does not match initialized")
+        return dict(values=list(values), failure=failure, t_next=t_next, initialized=initialized,
+                    **self.checked_internal(list(values), state["internal"]))
+
+    @classmethod
+    def _fmu_state_from_bytes(cls, data):
+        """pythonfmu's deserialization, never raising (an exception would be fmi2Fatal): bytes
+        that are not JSON give {}, which fmi2SetFMUstate then refuses. The shim has already
+        checked the checksum of the bytes."""
+        try:
+            return json.loads(bytes(data).decode("utf-8"))
+        except Exception:  # noqa: BLE001
+            return {}
 
     def internal_state(self):
         """JSON-serializable state beyond the variables (None before initialization)."""
         raise NotImplementedError
 
-    def restore_internal(self, state):
+    def checked_internal(self, values, internal):
+        """The model's attributes from ``internal_state``'s output, rebuilt and checked."""
         raise NotImplementedError
 
     def check_shared_modules(self):
@@ -270,15 +322,20 @@ class ControllerSlave(TableSlave):
             return None
         return {"law": self.law.get_state(), "clock": [self.clock.t0, self.clock.j]}
 
-    def restore_internal(self, state):
-        if state is None:
-            self.law = self.clock = None
-            return
-        self.law, _ = build_controller(self.INTERFACE, self.values)   # same parameters, same design
-        self.law.set_state(state["law"])
-        t0, j = state["clock"]
-        self.clock = SampleClock(t0, self.law.Ts)
-        self.clock.j, self.clock.t_next = j, t0 + j * self.law.Ts
+    def checked_internal(self, values, internal):
+        if internal is None:
+            return {"law": None, "clock": None}
+        law, _ = build_controller(self.INTERFACE, values)     # same parameters, same design
+        if not isinstance(internal, dict) or set(internal) != {"law", "clock"}:
+            raise ValueError("internal: expected law and clock")
+        law.set_state(internal["law"])
+        t0, j = internal["clock"]
+        if not (isinstance(t0, (int, float)) and math.isfinite(t0) and isinstance(j, int)
+                and not isinstance(j, bool) and 0 <= j <= 2 ** 53):
+            raise ValueError("clock: t0 must be finite and j a count of samples")
+        clock = SampleClock(t0, law.Ts)
+        clock.j, clock.t_next = j, t0 + j * law.Ts
+        return {"law": law, "clock": clock}
 
     def _outputs(self):
         values, law = self.values, self.law
@@ -323,12 +380,16 @@ class PlantSlave(TableSlave):
     def internal_state(self):
         return None if self.plant is None else {"x": list(self.plant.x)}
 
-    def restore_internal(self, state):
-        if state is None:
-            self.plant = None
-            return
-        self.plant = build_plant(self.INTERFACE, self.values)
-        self.plant.x = [float(v) for v in state["x"]]
+    def checked_internal(self, values, internal):
+        if internal is None:
+            return {"plant": None}
+        plant = build_plant(self.INTERFACE, values)
+        x = internal.get("x") if isinstance(internal, dict) else None
+        if not (isinstance(x, list) and len(x) == plant.n and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x)):
+            raise ValueError(f"x: expected {plant.n} finite numbers")
+        plant.x = [float(v) for v in x]
+        return {"plant": plant}
 
     def _outputs(self, x):
         values = self.values

@@ -106,7 +106,7 @@ def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir, flavour):
     c, p = pair(fmu_dir, 1, flavour)
     try:
         blob = p.serialize_state(p.get_state())          # a plant's state into a controller
-        with pytest.raises(FmuError, match="not a state of this FMU") as info:
+        with pytest.raises(FmuError, match="not a (valid |serialized )?state of this FMU") as info:
             c.set_state(c.deserialize_state(blob))
         assert info.value.status == 3
     finally:
@@ -143,15 +143,25 @@ def test_controller_samples_only_at_its_instants_in_the_fmu(fmu_dir, flavour):
 
 @pytest.mark.parametrize("flavour", ["python", "native"])
 def test_a_fixed_parameter_cannot_change_after_initialization(fmu_dir, flavour):
+    """Refused with fmi2Error; the instance is then in the error state (FMI 2.0): it still
+    answers getters, refuses fmi2DoStep naming the state, and a saved state or fmi2Reset
+    brings it back."""
     from harness.fmu import FmuError
     c, p = pair(fmu_dir, 1, flavour)
     try:
+        saved = p.get_state()
         with pytest.raises(FmuError, match="a21 is a fixed parameter") as info:
             p.set("a21", 1.0)
         assert info.value.status == 3
         with pytest.raises(FmuError, match="fixed parameter"):
             c.set("mode", 0)
         assert p.get(["a21"])[0] == 5477.53 and c.get(["mode"])[0] == 1
+        with pytest.raises(FmuError, match="fmi2DoStep: not allowed in state error .*fixed parameter"):
+            p.do_step(0.0, H)
+        p.set_state(saved)                       # back in stepComplete
+        p.free_state(saved)
+        c.reset()                                # back in instantiated
+        c.reinitialize(0.0, {"r": 1e-3})
         drive(c, p, 0, 10)                       # the instances carry on
     finally:
         c.close()
@@ -170,6 +180,9 @@ def test_a_wrong_value_reference_is_an_error_not_a_crash(fmu_dir, flavour):
         with pytest.raises(FMICallException) as info:
             c._slave.getInteger([c.vr("u")])
         assert info.value.status == 3
+        assert any("not the value reference of an Integer" in m for _, _, m in c.messages)
+        c.reset()
+        c.reinitialize(0.0, {"r": 1e-3})
         drive(c, p, 0, 5)
     finally:
         c.close()

@@ -28,8 +28,9 @@ __all__ = ["model_header", "build_native", "native_sources", "MINGW"]
 NATIVE = SRC / "native"
 COMMON = ("fmi2_native.c", "linalg.c")
 SOURCES = {"controller": COMMON + ("design.c", "controller.c"), "plant": COMMON + ("design.c", "plant.c")}
-HEADERS = {"controller": ("native.h", "internal.h", "linalg.h", "design.h", "controller_state.h"),
-           "plant": ("native.h", "internal.h", "linalg.h", "design.h", "plant_state.h")}
+HEADERS = {"controller": ("native.h", "internal.h", "fmi2_states.h", "linalg.h", "design.h",
+                          "controller_state.h"),
+           "plant": ("native.h", "internal.h", "fmi2_states.h", "linalg.h", "design.h", "plant_state.h")}
 #: Flags of both compilers: no FMA contraction, so that the law's sums are those of the
 #: Python flavour's loops, operation for operation.
 CFLAGS = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-Wno-format-truncation",

@@ -11,6 +11,7 @@
 import subprocess
 import sys
 import sysconfig
+import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
@@ -28,7 +29,9 @@ PROJECT_FILES = (SRC / "maglev_core", SRC / "slave_base.py")
 def compile_shim(workdir):
     """Compile the shim with gcc against fmpy's FMI 2.0 headers; return the .so path."""
     out = Path(workdir) / "shim.so"
-    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", f"-I{fmi_headers()}",
+    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-Wno-format-truncation",
+           f"-I{fmi_headers()}",
+           f"-I{SRC / 'native'}",
            str(SRC / "shim" / "fmi2_shim.c"), "-o", str(out), "-ldl", "-lpthread"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -39,15 +42,17 @@ def compile_shim(workdir):
     return out
 
 
-def python_env():
-    """resources/python_env.txt: the libpython and site-packages of the building Python.
+def python_env(guid):
+    """resources/python_env.txt: the FMU's GUID, and the libpython and site-packages of the
+    building Python.
 
-    The shim uses them only in a process without Python (a C host): a pythonfmu
-    FMU runs with the interpreter and packages of the machine it meets.
+    The shim checks fmi2Instantiate's GUID against this one, and uses the
+    others only in a process without Python (a C host): a pythonfmu FMU runs
+    with the interpreter and packages of the machine it meets.
     """
     lib = Path(sysconfig.get_config_var("LIBDIR") or "") / (sysconfig.get_config_var("INSTSONAME") or "")
     paths = [p for p in sys.path if p.endswith("site-packages")]
-    return f"libpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n"
+    return f"guid={guid}\nlibpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n"
 
 
 def _repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
@@ -68,7 +73,8 @@ def _repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
         zout.add(f"binaries/{PLATFORM}/{INNER_LIBRARY}", inner)
         zout.add_file(f"binaries/{PLATFORM}/{model_identifier}.so", shim)
         zout.add("modelDescription.xml", md_bytes)
-        zout.add("resources/python_env.txt", python_env())
+        guid = ET.fromstring(md_bytes).get("guid")
+        zout.add("resources/python_env.txt", python_env(guid))
 
 
 def build_python_fmu(script, iface, out_dir, workdir, shim):

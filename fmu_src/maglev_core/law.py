@@ -137,11 +137,35 @@ class SampledLaw:
                 for k, v in ((k, getattr(self, k)) for k in self.STATE)}
 
     def set_state(self, state):
-        """Restore a state from :meth:`get_state`; unknown or missing keys are an error."""
-        if set(state) != set(self.STATE):
-            raise DesignError(f"law state: expected keys {sorted(self.STATE)}, got {sorted(state)}")
-        for k, v in state.items():
-            setattr(self, k, list(v) if isinstance(v, list) else v)
+        """Restore a state from :meth:`get_state`, every field checked before any is taken.
+
+        Raises DesignError for unknown or missing keys, a wrong length, a
+        non-finite number or a value out of range.
+        """
+        if not isinstance(state, dict) or set(state) != set(self.STATE):
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise DesignError(f"law state: expected keys {sorted(self.STATE)}, got {got}")
+        checked = {k: self._checked(k, v) for k, v in state.items()}
+        for k, v in checked.items():
+            setattr(self, k, v)
+
+    def _checked(self, key, value):
+        number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
+        sizes = {"s": self.n + self.p, "u": self.r, "r_prev": self.p}
+        if key in sizes:
+            if not (isinstance(value, list) and len(value) == sizes[key] and all(map(number, value))):
+                raise DesignError(f"law state: {key} must be {sizes[key]} finite numbers")
+            return [float(v) for v in value]
+        if key == "step_size" and number(value) and value >= 0:
+            return float(value)
+        if key == "lam" and number(value) and 0.0 <= value <= 1.0:
+            return float(value)
+        if key == "since" and (value is None or (isinstance(value, int) and not isinstance(value, bool)
+                                                 and 0 <= value <= 2 ** 53)):
+            return value
+        if key == "frozen" and isinstance(value, bool):
+            return value
+        raise DesignError(f"law state: {key} is out of range ({value!r})")
 
     @property
     def xm(self):

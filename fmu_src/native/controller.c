@@ -323,3 +323,32 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
     outputs(s);
     return 1;
 }
+
+int model_restore(State *dst, const State *src, char *why, size_t len)
+{
+    const ModelState *a = &src->m;
+    ModelState *m = &dst->m;
+    int k, ok = isfinite(a->t0) && isfinite(a->step_size) && a->step_size >= 0.0 &&
+                a->lam >= 0.0 && a->lam <= 1.0 && a->since >= -1 && a->j >= 0 &&
+                a->j <= 9007199254740992LL && (a->frozen == 0 || a->frozen == 1) && a->mode == m->mode;
+    for (k = 0; ok && k < NS; ++k) ok = isfinite(a->s[k]);
+    for (k = 0; ok && k < NU; ++k) ok = isfinite(a->u[k]);
+    for (k = 0; ok && k < NP; ++k) ok = isfinite(a->r_prev[k]);
+    if (!ok) {
+        snprintf(why, len, "the controller's state (x_m, xi, u, sample clock, mode 2/3 fields) "
+                 "is out of range or does not fit its parameters");
+        return 0;
+    }
+    memcpy(m->s, a->s, sizeof m->s);
+    memcpy(m->u, a->u, sizeof m->u);
+    memcpy(m->r_prev, a->r_prev, sizeof m->r_prev);
+    m->step_size = a->step_size;
+    m->lam = a->lam;
+    m->since = a->since;
+    m->frozen = a->frozen;
+    m->t0 = a->t0;
+    m->j = a->j;
+    m->t_sample = m->t0 + (double)m->j * m->Ts;       /* from the clock, never taken as given */
+    outputs(dst);
+    return 1;
+}

@@ -44,19 +44,26 @@ typedef struct {
 #endif
 
 typedef struct {
+    unsigned magic;          /* STATE_MAGIC: a copy of a State of this FMU */
+    int machine;             /* the FMI state (fmi2_states.h) */
     double R[N_REAL + 1];    /* + 1: no zero-length array */
     int I[N_INT + 1];
     ModelState m;            /* the model's own state */
     double t_next;           /* the expected communication point */
     int t_next_set;
-    int initialized;
-    int failed;
-    char failure[600];
+    int initialized;         /* initialization ended successfully (the design exists) */
+    char failure[600];       /* why the instance is in the error state */
 } State;
+
+#define STATE_MAGIC 0x4d534632u
 
 /* Model interface (controller.c or plant.c) */
 INTERNAL int model_exit_initialization(State *s, char *why, size_t len);
 INTERNAL int model_do_step(State *s, double t, double h, char *why, size_t len);
+/* Restore the dynamic part of src (a deserialized state) into dst, whose design
+ * model_exit_initialization has just recomputed from the same variables: every field
+ * checked (finite, in range, consistent with the parameters); 0 and why if one is not. */
+INTERNAL int model_restore(State *dst, const State *src, char *why, size_t len);
 
 /* Reading the design problem from the variables (fmi2_native.c) */
 INTERNAL void source_values(const State *s, const Source *src, double *out);

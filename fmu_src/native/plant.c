@@ -72,3 +72,17 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
     outputs(s);
     return 1;
 }
+
+int model_restore(State *dst, const State *src, char *why, size_t len)
+{
+    int j;
+    for (j = 0; j < NX; ++j)
+        if (!isfinite(src->m.x[j])) {
+            snprintf(why, len, "the plant's state %s is not finite", VARS[SRC_x.vr[j]].name);
+            return 0;
+        }
+    for (j = 0; j < NX; ++j) dst->m.x[j] = src->m.x[j];
+    dst->m.have_zoh = 0;                                /* recomputed at the next step */
+    outputs(dst);
+    return 1;
+}

@@ -38,11 +38,22 @@
  *     that Python's home and site-packages (PYTHONHOME, PYTHONPATH, unless
  *     already set), so a C host needs no environment on a machine that has
  *     that Python.
+
+ *  7. The FMI state machine (../native/fmi2_states.h, shared with the native
+ *     flavour): every call is checked against the standard's table before it
+ *     reaches pythonfmu; an illegal one returns fmi2Error with a line naming
+ *     the function and the state, and the instance enters the error state.
+ *     fmi2Instantiate checks the fmuType and the GUID (recorded in
+ *     resources/python_env.txt) and that the resource location is this FMU's
+ *     resources folder (pythonfmu dereferences a null class otherwise). The
+ *     FMU state carries the machine state: the shim wraps pythonfmu's state
+ *     object, and its serialized form has a header of its own.
  *
- * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code fmi2_shim.c -ldl
+ * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code -I../native fmi2_shim.c -ldl -lpthread
  */
 #define _GNU_SOURCE
 #include <ctype.h>
+#include <stdarg.h>
 #include <dlfcn.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -50,6 +61,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_states.h"
 
 #define INNER_LIBRARY "libpythonfmu-export.so"
 
@@ -198,23 +210,88 @@ typedef struct {
     fmi2Boolean loggingOn;
     fmi2Status worst;                 /* worst status logged during the current call */
     char *name;                       /* the importer's instance name */
+    int machine;                      /* the FMI state (fmi2_states.h) */
+    double t_next;                    /* the communication point reached */
+    char failure[600];                /* the latest error message: why it is in the error state */
 } Shim;
+
+/* pythonfmu's FMU state with the machine state it was taken in. */
+typedef struct {
+    unsigned magic;
+    int machine;
+    double t_next;
+    fmi2FMUstate inner;
+} ShimState;
+
+#define SHIM_STATE_MAGIC 0x53484d32u
+#define SERIAL_MAGIC "MSPYFMU"
+#define SERIAL_VERSION 1u
+#define SERIAL_HEADER (sizeof SERIAL_MAGIC + sizeof(unsigned) + sizeof(int) + sizeof(double) \
+                       + sizeof(unsigned long long))
+
+/* FNV-1a, 64 bits: the serialized state's check against garbage, truncation and tampering
+ * (not a signature: the slave checks every field again when the state is set). */
+static unsigned long long checksum(const fmi2Byte *bytes, size_t n)
+{
+    unsigned long long h = 1469598103934665603ULL;
+    size_t k;
+    for (k = 0; k < n; ++k) {
+        h ^= (unsigned char)bytes[k];
+        h *= 1099511628211ULL;
+    }
+    return h;
+}
 
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
 {
     Shim *s = (Shim *)env;
     if (status > s->worst) s->worst = status;
+    if (status >= fmi2Error && message) snprintf(s->failure, sizeof s->failure, "%s", message);
     if (s->host.logger && (s->loggingOn || status >= fmi2Warning))
         s->host.logger(s->host.componentEnvironment, s->name ? s->name : name, status,
                        category ? category : "logAll", "%s", message ? message : "");
 }
 
+/* Log one line of the shim's own and return fmi2Error (the instance enters the error state). */
+static fmi2Status refuse(Shim *s, const char *fmt, ...)
+{
+    char text[1200];
+    va_list args;
+    va_start(args, fmt);
+    vsnprintf(text, sizeof text, fmt, args);
+    va_end(args);
+    s->machine = ST_ERROR;
+    snprintf(s->failure, sizeof s->failure, "%s: %s", s->name ? s->name : "", text);
+    if (s->host.logger)
+        s->host.logger(s->host.componentEnvironment, s->name, fmi2Error, "logStatusError",
+                       "%s", s->failure);
+    return fmi2Error;
+}
+
+/* The state machine: may `function` be called now? */
+static int allowed(Shim *s, const char *function, int mask)
+{
+    char before[600];
+    if (s->machine & mask) return 1;
+    if (s->machine == ST_ERROR && s->failure[0]) {
+        snprintf(before, sizeof before, "%s", s->failure);
+        refuse(s, "%s: not allowed in state error (the instance failed before: %.400s)",
+               function, before);
+    } else {
+        refuse(s, "%s: not allowed in state %s", function, FMI2_STATE_NAME(s->machine));
+    }
+    return 0;
+}
+
+/* The status of a forwarded call; a logged error turns OK, warning or discard into it.
+ * fmi2Error enters the error state, fmi2Fatal the fatal one. */
 static fmi2Status settle(Shim *s, fmi2Status returned)
 {
     fmi2Status status = returned;
-    /* a logged error turns OK, warning or discard into that error */
     if (s->worst >= fmi2Error && s->worst > status) status = s->worst;
+    if (status == fmi2Fatal) s->machine = ST_FATAL;
+    else if (status == fmi2Error) s->machine = ST_ERROR;
     return status;
 }
 
@@ -240,8 +317,38 @@ static char *decode_uri(const char *uri)
     return out;
 }
 
+/* The folder of a file URI (file:///x, file://localhost/x, file:/x), decoded; NULL otherwise. */
+static char *resource_folder(const char *uri)
+{
+    char *decoded, *folder;
+    const char *path;
+    if (!uri) return NULL;
+    if (strncmp(uri, "file://localhost/", 17) == 0) path = uri + 16;
+    else if (strncmp(uri, "file:///", 8) == 0) path = uri + 7;
+    else if (strncmp(uri, "file:/", 6) == 0) path = uri + 5;
+    else return NULL;
+    decoded = decode_uri(path);
+    if (!decoded) return NULL;
+    folder = strdup(decoded);
+    free(decoded);
+    if (folder) {                     /* no trailing slash */
+        size_t n = strlen(folder);
+        while (n > 1 && folder[n - 1] == '/') folder[--n] = '\0';
+    }
+    return folder;
+}
+
 #define S(c) ((Shim *)(c))
-#define FORWARD(c, call) do { S(c)->worst = fmi2OK; return settle(S(c), inner.call); } while (0)
+#define BEGIN(function)                                                   \
+    if (!c) return fmi2Error;                                             \
+    if (!allowed(S(c), #function, MASK_##function)) return fmi2Error;     \
+    S(c)->worst = fmi2OK
+#define FORWARD(function, call) do { BEGIN(function); return settle(S(c), inner.call); } while (0)
+
+static void log_to(const fmi2CallbackFunctions *functions, fmi2String name, const char *text)
+{
+    functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError", "%s", text);
+}
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
@@ -249,15 +356,53 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2Boolean loggingOn)
 {
     char why[4600];
-    char *resources;
+    char *resources, *guid;
+    const char *name = instanceName ? instanceName : "";
     Shim *s;
+    FILE *probe;
 
     if (!functions || !functions->logger) return NULL;
-    resources = decode_uri(fmuResourceLocation ? fmuResourceLocation : "");
-    if (!resources) return NULL;
+    if (fmuType != fmi2CoSimulation) {
+        log_to(functions, name, "fmi2Instantiate: only co-simulation (fmi2CoSimulation) is supported");
+        return NULL;
+    }
+    resources = resource_folder(fmuResourceLocation);
+    if (!resources) {
+        snprintf(why, sizeof why, "fmi2Instantiate: the resource location must be the file URI "
+                 "of this FMU's resources folder, got %s",
+                 fmuResourceLocation ? fmuResourceLocation : "NULL");
+        log_to(functions, name, why);
+        return NULL;
+    }
+    snprintf(why, sizeof why, "%s/slavemodule.txt", resources);
+    probe = fopen(why, "r");
+    if (!probe) {
+        snprintf(why, sizeof why, "fmi2Instantiate: %s is not this FMU's resources folder (it "
+                 "has no slavemodule.txt)", resources);
+        log_to(functions, name, why);
+        free(resources);
+        return NULL;
+    }
+    fclose(probe);
+    guid = python_env(resources, "guid");
+    if (!guid || !fmuGUID || strcmp(guid, fmuGUID) != 0) {
+        snprintf(why, sizeof why, "fmi2Instantiate: the GUID %s is not this FMU's %s",
+                 fmuGUID ? fmuGUID : "NULL", guid ? guid : "(none recorded)");
+        log_to(functions, name, why);
+        free(guid);
+        free(resources);
+        return NULL;
+    }
+    free(guid);
+    if (strchr(resources, '%')) {
+        snprintf(why, sizeof why, "%s: resource folder %s contains a '%%', which pythonfmu cannot "
+                 "handle: extract the FMU to another folder", name, resources);
+        log_to(functions, name, why);
+        free(resources);
+        return NULL;
+    }
     pthread_mutex_lock(&inner_lock);
-    if (!load_inner(resources + (strncmp(resources, "file://", 7) == 0 ? 7 : 0),
-                    why, sizeof why)) {
+    if (!load_inner(resources, why, sizeof why)) {
         pthread_mutex_unlock(&inner_lock);
         functions->logger(functions->componentEnvironment, instanceName, fmi2Fatal,
                           "logStatusFatal", "%s", why);
@@ -277,16 +422,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->mine.logger = shim_logger;
     s->mine.componentEnvironment = s;
     s->loggingOn = loggingOn;
-    s->name = strdup(instanceName ? instanceName : "");
-    if (s->name && strchr(resources, '%')) {
-        functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
-                          "logStatusError", "%s: resource folder %s contains a '%%', which "
-                          "pythonfmu cannot handle: extract the FMU to another folder",
-                          instanceName, resources);
-    } else if (s->name) {
-        s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, resources,
-                                     &s->mine, visible, fmi2True);
-    }
+    s->machine = ST_INSTANTIATED;
+    s->name = strdup(name);
+    if (s->name)
+        s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, resources, &s->mine, visible,
+                                     fmi2True);
     free(resources);
     if (!s->c) {
         free(s->name);
@@ -310,6 +450,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
                                const fmi2String categories[])
 {
     /* pythonfmu filters by category; keep it logging everything and filter here */
+    BEGIN(fmi2SetDebugLogging);
     (void)n; (void)categories;
     S(c)->loggingOn = loggingOn;
     return fmi2OK;
@@ -320,65 +461,272 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
-{ FORWARD(c, fmi2SetupExperiment(S(c)->c, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime)); }
+{
+    fmi2Status status;
+    BEGIN(fmi2SetupExperiment);
+    if (!(startTime - startTime == 0.0))
+        return refuse(S(c), "fmi2SetupExperiment: startTime must be finite, got %g", startTime);
+    status = settle(S(c), inner.fmi2SetupExperiment(S(c)->c, toleranceDefined, tolerance, startTime,
+                                                    stopTimeDefined, stopTime));
+    if (status <= fmi2Warning) S(c)->t_next = startTime;
+    return status;
+}
+
+/* Forward a call that moves the machine to `next` when it succeeds. */
+#define TRANSITION(function, call, next)                                  \
+    do {                                                                  \
+        fmi2Status status;                                                \
+        BEGIN(function);                                                  \
+        status = settle(S(c), inner.call);                                \
+        if (status <= fmi2Warning) S(c)->machine = (next);                \
+        return status;                                                    \
+    } while (0)
+
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
-{ FORWARD(c, fmi2EnterInitializationMode(S(c)->c)); }
+{ TRANSITION(fmi2EnterInitializationMode, fmi2EnterInitializationMode(S(c)->c), ST_INIT_MODE); }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
-{ FORWARD(c, fmi2ExitInitializationMode(S(c)->c)); }
-fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(c, fmi2Terminate(S(c)->c)); }
-fmi2Status fmi2Reset(fmi2Component c) { FORWARD(c, fmi2Reset(S(c)->c)); }
+{ TRANSITION(fmi2ExitInitializationMode, fmi2ExitInitializationMode(S(c)->c), ST_STEP_COMPLETE); }
+fmi2Status fmi2Terminate(fmi2Component c)
+{ TRANSITION(fmi2Terminate, fmi2Terminate(S(c)->c), ST_TERMINATED); }
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    fmi2Status status;
+    BEGIN(fmi2Reset);
+    status = settle(S(c), inner.fmi2Reset(S(c)->c));
+    if (status <= fmi2Warning) {
+        S(c)->machine = ST_INSTANTIATED;
+        S(c)->t_next = 0.0;
+        S(c)->failure[0] = '\0';
+    }
+    return status;
+}
+
+#define NULL_ARRAYS(function, n, a, b)                                                        \
+    if ((n) && (!(a) || !(b))) return refuse(S(c), #function ": NULL arrays for %zu values", (size_t)(n))
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
-{ FORWARD(c, fmi2GetReal(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2GetReal); NULL_ARRAYS(fmi2GetReal, n, vr, v); return settle(S(c), inner.fmi2GetReal(S(c)->c, vr, n, v)); }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
-{ FORWARD(c, fmi2GetInteger(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2GetInteger); NULL_ARRAYS(fmi2GetInteger, n, vr, v); return settle(S(c), inner.fmi2GetInteger(S(c)->c, vr, n, v)); }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
-{ FORWARD(c, fmi2GetBoolean(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2GetBoolean); NULL_ARRAYS(fmi2GetBoolean, n, vr, v); return settle(S(c), inner.fmi2GetBoolean(S(c)->c, vr, n, v)); }
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
-{ FORWARD(c, fmi2GetString(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2GetString); NULL_ARRAYS(fmi2GetString, n, vr, v); return settle(S(c), inner.fmi2GetString(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
-{ FORWARD(c, fmi2SetReal(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2SetReal); NULL_ARRAYS(fmi2SetReal, n, vr, v); return settle(S(c), inner.fmi2SetReal(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
-{ FORWARD(c, fmi2SetInteger(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2SetInteger); NULL_ARRAYS(fmi2SetInteger, n, vr, v); return settle(S(c), inner.fmi2SetInteger(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
-{ FORWARD(c, fmi2SetBoolean(S(c)->c, vr, n, v)); }
+{ BEGIN(fmi2SetBoolean); NULL_ARRAYS(fmi2SetBoolean, n, vr, v); return settle(S(c), inner.fmi2SetBoolean(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
-{ FORWARD(c, fmi2SetString(S(c)->c, vr, n, v)); }
+{
+    size_t k;
+    BEGIN(fmi2SetString);
+    NULL_ARRAYS(fmi2SetString, n, vr, v);
+    for (k = 0; k < n; ++k)
+        if (!v[k]) return refuse(S(c), "fmi2SetString: a NULL string");
+    return settle(S(c), inner.fmi2SetString(S(c)->c, vr, n, v));
+}
+
+/* ---- FMU state: pythonfmu's, wrapped with the machine state ----------------------- */
+
+static ShimState *shim_state(fmi2FMUstate state)
+{
+    ShimState *w = (ShimState *)state;
+    return w && w->magic == SHIM_STATE_MAGIC ? w : NULL;
+}
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
-{ FORWARD(c, fmi2GetFMUstate(S(c)->c, state)); }
+{
+    ShimState *w;
+    fmi2FMUstate fresh = NULL;
+    fmi2Status status;
+    BEGIN(fmi2GetFMUstate);
+    if (!state) return refuse(S(c), "fmi2GetFMUstate: NULL state pointer");
+    if (*state && !shim_state(*state)) return refuse(S(c), "fmi2GetFMUstate: not a state of this FMU");
+    status = settle(S(c), inner.fmi2GetFMUstate(S(c)->c, &fresh));
+    if (status > fmi2Warning) return status;
+    w = *state ? shim_state(*state) : (ShimState *)calloc(1, sizeof *w);
+    if (!w) return refuse(S(c), "fmi2GetFMUstate: out of memory");
+    if (w->inner) inner.fmi2FreeFMUstate(S(c)->c, &w->inner);
+    w->magic = SHIM_STATE_MAGIC;
+    w->machine = S(c)->machine;
+    w->t_next = S(c)->t_next;
+    w->inner = fresh;
+    *state = w;
+    return status;
+}
+
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
-{ FORWARD(c, fmi2SetFMUstate(S(c)->c, state)); }
+{
+    ShimState *w = shim_state(state);
+    fmi2Status status;
+    BEGIN(fmi2SetFMUstate);
+    if (!w) return refuse(S(c), "fmi2SetFMUstate: not a state of this FMU");
+    status = settle(S(c), inner.fmi2SetFMUstate(S(c)->c, w->inner));
+    if (status <= fmi2Warning) {
+        S(c)->machine = w->machine;
+        S(c)->t_next = w->t_next;
+    }
+    return status;
+}
+
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
-{ FORWARD(c, fmi2FreeFMUstate(S(c)->c, state)); }
+{
+    ShimState *w;
+    fmi2Status status = fmi2OK;
+    BEGIN(fmi2FreeFMUstate);
+    if (!state || !*state) return fmi2OK;
+    w = shim_state(*state);
+    if (!w) return refuse(S(c), "fmi2FreeFMUstate: not a state of this FMU");
+    if (w->inner) status = settle(S(c), inner.fmi2FreeFMUstate(S(c)->c, &w->inner));
+    w->magic = 0;
+    free(w);
+    *state = NULL;
+    return status;
+}
+
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
-{ FORWARD(c, fmi2SerializedFMUstateSize(S(c)->c, state, size)); }
+{
+    ShimState *w = shim_state(state);
+    fmi2Status status;
+    BEGIN(fmi2SerializedFMUstateSize);
+    if (!w || !size) return refuse(S(c), "fmi2SerializedFMUstateSize: not a state of this FMU");
+    status = settle(S(c), inner.fmi2SerializedFMUstateSize(S(c)->c, w->inner, size));
+    if (status <= fmi2Warning) *size += SERIAL_HEADER;
+    return status;
+}
+
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
-{ FORWARD(c, fmi2SerializeFMUstate(S(c)->c, state, bytes, size)); }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state)
-{ FORWARD(c, fmi2DeSerializeFMUstate(S(c)->c, bytes, size, state)); }
+{
+    ShimState *w = shim_state(state);
+    unsigned version = SERIAL_VERSION;
+    unsigned long long sum;
+    fmi2Status status;
+    fmi2Byte *p = bytes;
+    BEGIN(fmi2SerializeFMUstate);
+    if (!w) return refuse(S(c), "fmi2SerializeFMUstate: not a state of this FMU");
+    if (!bytes || size <= SERIAL_HEADER) return refuse(S(c), "fmi2SerializeFMUstate: buffer too small");
+    status = settle(S(c), inner.fmi2SerializeFMUstate(S(c)->c, w->inner, bytes + SERIAL_HEADER,
+                                                      size - SERIAL_HEADER));
+    if (status > fmi2Warning) return status;
+    sum = checksum(bytes + SERIAL_HEADER, size - SERIAL_HEADER);
+    memcpy(p, SERIAL_MAGIC, sizeof SERIAL_MAGIC); p += sizeof SERIAL_MAGIC;
+    memcpy(p, &version, sizeof version); p += sizeof version;
+    memcpy(p, &w->machine, sizeof w->machine); p += sizeof w->machine;
+    memcpy(p, &w->t_next, sizeof w->t_next); p += sizeof w->t_next;
+    memcpy(p, &sum, sizeof sum);
+    return status;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                   fmi2FMUstate *state)
+{
+    unsigned version;
+    int machine;
+    double t_next;
+    unsigned long long sum;
+    fmi2FMUstate fresh = NULL;
+    fmi2Status status;
+    ShimState *w;
+    BEGIN(fmi2DeSerializeFMUstate);
+    if (!bytes || !state) return refuse(S(c), "fmi2DeSerializeFMUstate: NULL bytes or state pointer");
+    if (*state && !shim_state(*state)) return refuse(S(c), "fmi2DeSerializeFMUstate: not a state of this FMU");
+    if (size <= SERIAL_HEADER || memcmp(bytes, SERIAL_MAGIC, sizeof SERIAL_MAGIC) != 0)
+        return refuse(S(c), "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes "
+                      "not starting with " SERIAL_MAGIC ")", size);
+    memcpy(&version, bytes + sizeof SERIAL_MAGIC, sizeof version);
+    memcpy(&machine, bytes + sizeof SERIAL_MAGIC + sizeof version, sizeof machine);
+    memcpy(&t_next, bytes + sizeof SERIAL_MAGIC + sizeof version + sizeof machine, sizeof t_next);
+    memcpy(&sum, bytes + SERIAL_HEADER - sizeof sum, sizeof sum);
+    if (sum != checksum(bytes + SERIAL_HEADER, size - SERIAL_HEADER))
+        return refuse(S(c), "fmi2DeSerializeFMUstate: the state is damaged (truncated or altered: "
+                      "its checksum does not match)");
+    if (version != SERIAL_VERSION || !FMI2_STATE_VALID(machine) || machine == ST_FATAL ||
+        !(t_next - t_next == 0.0))
+        return refuse(S(c), "fmi2DeSerializeFMUstate: the state is not valid (format %u, expected %u; "
+                      "its FMI state or time is out of range)", version, SERIAL_VERSION);
+    status = settle(S(c), inner.fmi2DeSerializeFMUstate(S(c)->c, bytes + SERIAL_HEADER,
+                                                        size - SERIAL_HEADER, &fresh));
+    if (status > fmi2Warning) {
+        if (fresh) inner.fmi2FreeFMUstate(S(c)->c, &fresh);
+        return status;
+    }
+    w = *state ? shim_state(*state) : (ShimState *)calloc(1, sizeof *w);
+    if (!w) return refuse(S(c), "fmi2DeSerializeFMUstate: out of memory");
+    if (w->inner) inner.fmi2FreeFMUstate(S(c)->c, &w->inner);
+    w->magic = SHIM_STATE_MAGIC;
+    w->machine = machine;
+    w->t_next = t_next;
+    w->inner = fresh;
+    *state = w;
+    return status;
+}
+
+/* ---- stepping and what pythonfmu does not provide ----------------------------------- */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
+{
+    fmi2Status status;
+    BEGIN(fmi2DoStep);
+    status = settle(S(c), inner.fmi2DoStep(S(c)->c, t, h, noSetPrior));
+    if (status <= fmi2Warning) S(c)->t_next = t + h;
+    return status;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    BEGIN(fmi2CancelStep);            /* only in stepInProgress, never entered */
+    return fmi2OK;
+}
+
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vu[], size_t nu,
                                         const fmi2ValueReference vk[], size_t nk,
                                         const fmi2Real dvk[], fmi2Real dvu[])
-{ FORWARD(c, fmi2GetDirectionalDerivative(S(c)->c, vu, nu, vk, nk, dvk, dvu)); }
+{
+    BEGIN(fmi2GetDirectionalDerivative);
+    (void)vu; (void)nu; (void)vk; (void)nk; (void)dvk; (void)dvu;
+    return refuse(S(c), "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative is false)");
+}
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], const fmi2Real v[])
-{ FORWARD(c, fmi2SetRealInputDerivatives(S(c)->c, vr, n, order, v)); }
+{
+    BEGIN(fmi2SetRealInputDerivatives);
+    (void)vr; (void)n; (void)order; (void)v;
+    return refuse(S(c), "fmi2SetRealInputDerivatives: not provided (canInterpolateInputs is false)");
+}
+
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                         const fmi2Integer order[], fmi2Real v[])
-{ FORWARD(c, fmi2GetRealOutputDerivatives(S(c)->c, vr, n, order, v)); }
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
-{ FORWARD(c, fmi2DoStep(S(c)->c, t, h, noSetPrior)); }
-fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(c, fmi2CancelStep(S(c)->c)); }
+{
+    BEGIN(fmi2GetRealOutputDerivatives);
+    (void)vr; (void)n; (void)order; (void)v;
+    return refuse(S(c), "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder is 0)");
+}
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind k, fmi2Status *v)
-{ FORWARD(c, fmi2GetStatus(S(c)->c, k, v)); }
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
-{ FORWARD(c, fmi2GetRealStatus(S(c)->c, k, v)); }
+{ BEGIN(fmi2GetStatus); (void)k; (void)v; return fmi2Discard; }
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind k, fmi2Integer *v)
-{ FORWARD(c, fmi2GetIntegerStatus(S(c)->c, k, v)); }
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
-{ FORWARD(c, fmi2GetBooleanStatus(S(c)->c, k, v)); }
+{ BEGIN(fmi2GetIntegerStatus); (void)k; (void)v; return fmi2Discard; }
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
-{ FORWARD(c, fmi2GetStringStatus(S(c)->c, k, v)); }
+{ BEGIN(fmi2GetStringStatus); (void)k; (void)v; return fmi2Discard; }
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v)
+{
+    BEGIN(fmi2GetRealStatus);
+    if (k != fmi2LastSuccessfulTime) return fmi2Discard;
+    if (!v) return refuse(S(c), "fmi2GetRealStatus: NULL value pointer");
+    *v = S(c)->t_next;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
+{
+    BEGIN(fmi2GetBooleanStatus);
+    if (k != fmi2Terminated) return fmi2Discard;
+    if (!v) return refuse(S(c), "fmi2GetBooleanStatus: NULL value pointer");
+    *v = fmi2False;
+    return fmi2OK;
+}
