@@ -1,11 +1,16 @@
-"""Writing results: CSV columns with a header line, JSON without NaN."""
+"""Writing results: CSV columns with a header line, JSON without NaN, output folders replaced whole."""
 
 import json
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_columns", "write_table", "write_json", "json_safe"]
+__all__ = ["write_columns", "write_table", "write_json", "json_safe", "check_output_folder",
+           "output_folder", "MARKER"]
 
 
 def write_columns(path, columns):
@@ -38,3 +43,56 @@ def json_safe(value):
 def write_json(path, data):
     """JSON, indented; NaN ('never settled') is written as null, never as NaN."""
     Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
+
+
+MARKER = ".multiscale-fmu-output"
+
+
+def check_output_folder(path, option="--out"):
+    """Refuse (ValueError naming ``option``) a folder the run may not write or replace.
+
+    The run replaces the folder as a whole (:func:`output_folder`), so it
+    must be new, empty, or one this tool wrote (it has the marker file).
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{option}: {path} is a file, not a folder")
+    if path.is_dir() and any(path.iterdir()) and not (path / MARKER).is_file():
+        raise ValueError(f"{option}: {path} is not empty and was not written by this tool "
+                         "(it would be replaced): give a new or empty folder")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{option}: cannot write into {parent}")
+
+
+@contextmanager
+def output_folder(path):
+    """A fresh folder for a run's files that replaces ``path`` when the run ends.
+
+    On success ``path`` holds exactly this run's files (nothing of an earlier
+    run survives beside them); if the run fails, the files written so far and
+    ``PARTIAL.txt`` (the reason), and the exception goes on.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    (tmp / MARKER).write_text("written by multiscale-fmu; replaced as a whole by its next run\n")
+    try:
+        yield tmp
+    except BaseException as exc:
+        (tmp / "PARTIAL.txt").write_text(f"This run stopped before it ended: {exc}\n"
+                                         "The files here are what it computed until then.\n")
+        _replace(tmp, path)
+        raise
+    _replace(tmp, path)
+
+
+def _replace(tmp, path):
+    if path.is_dir():
+        if any(path.iterdir()) and not (path / MARKER).is_file():
+            raise ValueError(f"{path} is not empty and was not written by this tool: "
+                             f"the results are in {tmp}")
+        shutil.rmtree(path)
+    tmp.rename(path)

@@ -25,13 +25,16 @@ from .loop import loop_signals
 from .master import run
 from .metrics import load_metrics, step_metrics
 
-__all__ = ["H", "Scenario", "simulate", "fmu_paths", "MODES", "FLAVOURS"]
+__all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_metrics",
+           "segment_metrics", "MODES", "FLAVOURS"]
 
 #: Communication step of the paper's DSP: 5 kHz.
 H = 2e-4
 
 MODES = {"conventional": 0, "multiscale": 1, "switching": 2, "reset": 3}
 FLAVOURS = {"python": "", "native": "Native"}
+#: The command that builds the FMUs in this install (the CLI sets it): named when one is missing.
+BUILD_COMMAND = "python build_fmu.py"
 #: The FMUs of the first version's scalar interface (the paper's x-axis).
 SCALAR_PAIR = ("MultiscaleController", "MaglevPlant")
 
@@ -72,6 +75,8 @@ class Scenario:
     pair: str = None
     channel: int = 1
     load_channel: int = 1
+    controller_fmu: str = None      # another controller FMU with a compatible interface
+    plant_fmu: str = None           # another plant FMU
 
     @property
     def n_steps(self):
@@ -100,10 +105,22 @@ def fmu_paths(fmu_dir, flavour="python", pair=None):
     for path in paths.values():
         if not path.is_file():
             if pair is None:
-                hint = "python build_fmu.py --native" if suffix else "python build_fmu.py"
+                hint = BUILD_COMMAND + (" --native" if suffix else "")
             else:
-                hint = "python build_fmu.py --spec <the spec file of " + pair + ">"
+                hint = f"{BUILD_COMMAND} --spec <the spec file of {pair}>"
             raise FileNotFoundError(f"{path} not found: run `{hint}` first")
+    return paths
+
+
+def scenario_paths(sc, fmu_dir):
+    """The scenario's two FMUs: its own files if given, else the pair's in ``fmu_dir``."""
+    if sc.controller_fmu and sc.plant_fmu:
+        return {"controller": Path(sc.controller_fmu), "plant": Path(sc.plant_fmu)}
+    paths = fmu_paths(fmu_dir, sc.flavour, sc.pair)
+    if sc.controller_fmu:
+        paths["controller"] = Path(sc.controller_fmu)
+    if sc.plant_fmu:
+        paths["plant"] = Path(sc.plant_fmu)
     return paths
 
 
@@ -111,7 +128,7 @@ def simulate(sc, fmu_dir, progress=False):
     """Run the scenario; return :class:`harness.master.Result` (raises RunError)."""
     if sc.mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
-    paths = fmu_paths(fmu_dir, sc.flavour, sc.pair)
+    paths = scenario_paths(sc, fmu_dir)
     n = sc.n_steps
     start = {"mode": MODES[sc.mode]}
     if any(v.name == "q_int" for v in model_description(paths["controller"]).modelVariables):
@@ -170,18 +187,46 @@ def _with_loop_columns(result, loop, sc):
 
 def window_metrics(sc, result):
     """Step metrics of the stepped output over [step_time, first load or setpoint change) and
-    load metrics after each load."""
+    load metrics after each load (``load<i>_...``); all segments in ``segment_metrics``."""
     t = result["time"]
     y = result["loop.y"]
     u = result["loop.u"]
     end = min([at for at, _ in sc.loads + sc.setpoints] + [t[-1] + sc.h])
     win = t < end - 1e-12
     out = step_metrics(t[win], y[win], u[win], y0=y[0], target=sc.amplitude, t_step=sc.step_time)
-    events = sorted(at for at, _ in sc.loads + sc.setpoints)
-    r = result["loop.r"]
-    for i, (at, _) in enumerate(sorted(sc.loads)):
-        nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
-        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
-        lm = load_metrics(t[w], y[w], r[w][0], at)
+    for i, (at, value, lm) in enumerate(_load_windows(sc, result)):
         out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
     return out
+
+
+def _events(sc):
+    return sorted([at for at, _ in sc.loads] + [at for at, _ in sc.setpoints] + [sc.step_time])
+
+
+def _load_windows(sc, result):
+    t, y, r = result["time"], result["loop.y"], result["loop.r"]
+    events = _events(sc)
+    for at, value in sorted(sc.loads):
+        nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
+        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
+        yield at, value, load_metrics(t[w], y[w], r[w][0], at)
+
+
+def segment_metrics(sc, result):
+    """One row per event: each setpoint change (step metrics from the previous setpoint to the
+    new one, up to the next event) and each load (load metrics). ``[(label, metrics)]``."""
+    t, y, u = result["time"], result["loop.y"], result["loop.u"]
+    rows = []
+    changes = [(sc.step_time, sc.amplitude)] + sorted(sc.setpoints)
+    previous = 0.0
+    events = _events(sc)
+    for at, target in changes:
+        nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
+        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
+        if target != previous and np.count_nonzero(w) > 1:
+            rows.append((f"setpoint {previous:g} -> {target:g} at {at:g} s",
+                         step_metrics(t[w], y[w], u[w], y0=previous, target=target, t_step=at)))
+        previous = target
+    for at, value, lm in _load_windows(sc, result):
+        rows.append((f"load {value:g} at {at:g} s", lm))
+    return rows

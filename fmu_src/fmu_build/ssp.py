@@ -12,6 +12,7 @@ SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
 
 
 def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_time=0.3):
@@ -28,9 +29,11 @@ def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_ti
     The outputs and the connected inputs of each FMU are its connectors, with
     units (the other inputs keep their start values; fmpy.ssp fails on an
     unconnected input connector with an UnboundLocalError); the step size is
-    an OSP annotation (libcosim), the stop time the DefaultExperiment.
+    an OpenModelica annotation (OMSimulator; it reads only the first
+    annotation of a system, so this one comes first) and an OSP one
+    (libcosim), the stop time the DefaultExperiment.
     """
-    for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP)):
+    for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP), ("oms", OMS)):
         ET.register_namespace(prefix, uri)
     q = lambda ns, tag: f"{{{ns}}}{tag}"  # noqa: E731
     root = ET.Element(q(SSD, "SystemStructureDescription"), version="1.0", name=name)
@@ -64,8 +67,12 @@ def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_ti
     for a, av, b, bv in connections:
         ET.SubElement(links, q(SSD, "Connection"), startElement=a, startConnector=av,
                       endElement=b, endConnector=bv)
-    ann = ET.SubElement(ET.SubElement(system, q(SSD, "Annotations")), q(SSC, "Annotation"),
-                        type="com.opensimulationplatform")
+    annotations = ET.SubElement(system, q(SSD, "Annotations"))
+    oms = ET.SubElement(ET.SubElement(ET.SubElement(annotations, q(SSC, "Annotation"), type="org.openmodelica"),
+                                      q(OMS, "Annotations")), q(OMS, "SimulationInformation"))
+    ET.SubElement(oms, q(OMS, "FixedStepMaster"), description="oms-ma", stepSize=repr(step_size),
+                  absoluteTolerance="0.0001", relativeTolerance="0.0001")
+    ann = ET.SubElement(annotations, q(SSC, "Annotation"), type="com.opensimulationplatform")
     algo = ET.SubElement(ann, q(OSP, "Algorithm"))
     ET.SubElement(algo, q(OSP, "FixedStepAlgorithm"), baseStepSize=repr(step_size))
     ET.SubElement(root, q(SSD, "DefaultExperiment"), startTime="0", stopTime=repr(stop_time))

@@ -1,0 +1,587 @@
+"""The command line: ``multiscale-fmu COMMAND`` (the console script) or ``python -m harness COMMAND``.
+
+    build [--native] [--spec FILE] [--out DIR]    build, validate and smoke-run the FMUs
+    demo [--out DIR]                              the README's default scenario
+    step --mode M --amplitude A --duration T [--step-at T] [--order O] [--noise-pos S]
+         [--noise-vel S] [--load N@T] [--setpoint X@T] [--random-load S@HZ] [--seed S]
+         [--channel I] --out DIR
+    paper [--out DIR] [--only NAME ...]           the paper's experiments, report.md
+    claims [--channel I] [--amplitude A] [--duration T] [--load N@T] [--out DIR]
+    ssp FILE [--order O] [--step H] [--stop T] [--out DIR]
+    crosscheck [--out DIR]                        FMI cross-check reference results
+    bench [--duration T] [--repeat N]             per-step cost and real-time factor
+
+Global options, in any position: ``--fmus DIR`` (default ./artifacts), ``--flavour
+python|native``, ``--pair NAME`` (a spec pair), ``--controller FMU`` and ``--plant
+FMU`` (your own FMUs with a compatible interface), ``--param INSTANCE.NAME=VALUE``
+(repeatable; instances ``controller`` and ``plant``), ``--version``.
+
+Every argument is checked before anything runs: a bad one gives one line
+``<prog>: <option>: <what is allowed>`` and exit status 2. A failure during a
+run gives one line and exit status 1; the outputs computed before it are kept,
+marked with ``PARTIAL.txt``. Outputs go to the current folder or ``--out``;
+each run replaces its output folder as a whole.
+"""
+
+import argparse
+import difflib
+import math
+import os
+import re
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from .files import check_output_folder, output_folder, write_json, write_table
+from .fmu import FmuError, model_description
+from .loop import InterfaceError, loop_signals
+from .master import ORDERS, RunError
+from .scenario import MODES, Scenario, scenario_paths, segment_metrics, simulate, window_metrics
+
+__all__ = ["main", "UsageError", "VERSION"]
+
+VERSION = "0.1.0"
+#: White noise of sigma 2.5 nm shows about 18 nm peak-to-peak over 1501 samples (Sec. I).
+DEMO_NOISE_POS = 2.5e-9
+DEMO_LOAD = (0.15, 0.2)
+METRIC_KEYS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_m", "u_peak")
+LOAD_KEYS = ("peak_deviation_m", "iae_m_s", "recovery_time_s")
+#: A negative number, or VALUE@TIME with a negative value: argparse would take "-1e-3" or
+#: "-0.1@0.04" for an option.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?(@\S*)?$")
+
+
+class UsageError(Exception):
+    """A bad argument: the message names the option and what is allowed."""
+
+
+class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def error(self, message):
+        raise UsageError(message)
+
+
+# -- argument types: each refuses with what is allowed ---------------------------------
+
+def number(kind="any"):
+    """A finite float: ``kind`` any, positive (> 0) or nonnegative (>= 0)."""
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        if kind == "positive" and not value > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        if kind == "nonnegative" and not value >= 0:
+            raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+        return value
+    return parse
+
+
+def count(low=1):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+    return parse
+
+
+def value_at(text):
+    """``VALUE@TIME`` -> (time, value), both finite, the time >= 0."""
+    value, sep, at = text.partition("@")
+    try:
+        value, at = float(value), float(at)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected VALUE@TIME, for example 0.2@0.15, got {text!r}") from None
+    if not sep or not (math.isfinite(value) and math.isfinite(at)):
+        raise argparse.ArgumentTypeError(f"expected finite VALUE@TIME, for example 0.2@0.15, got {text!r}")
+    if at < 0:
+        raise argparse.ArgumentTypeError(f"the time must be >= 0 s, got {text!r}")
+    return at, value
+
+
+def param(text):
+    """``INSTANCE.NAME=VALUE`` -> (instance, name, value text)."""
+    target, sep, value = text.partition("=")
+    inst, dot, name = target.partition(".")
+    if not (sep and dot and name and value):
+        raise argparse.ArgumentTypeError(f"expected INSTANCE.NAME=VALUE, for example "
+                                         f"controller.q_int=1e10, got {text!r}")
+    if inst not in ("controller", "plant"):
+        raise argparse.ArgumentTypeError(f"the instance must be controller or plant, got {inst!r}")
+    return inst, name, value
+
+
+def archive(kind):
+    """An existing zip archive (an .fmu or .ssp file)."""
+    def parse(text):
+        path = Path(text)
+        if not path.is_file():
+            raise argparse.ArgumentTypeError(f"no such file: {text}")
+        if not zipfile.is_zipfile(path):
+            raise argparse.ArgumentTypeError(f"{text} is not an {kind} (not a zip archive; "
+                                             "truncated?)")
+        return path
+    return parse
+
+
+# -- the parser -------------------------------------------------------------------------
+
+def _global_options(p, defaults):
+    """The options every command takes; ``defaults`` False: SUPPRESS (set only if given)."""
+    d = (lambda v: v) if defaults else (lambda v: argparse.SUPPRESS)
+    p.add_argument("--fmus", default=d("artifacts"), metavar="DIR",
+                   help="folder with the built FMUs (default ./artifacts)")
+    p.add_argument("--flavour", choices=("python", "native"), default=d("python"),
+                   help="pythonfmu FMUs, or the C FMUs of build --native")
+    p.add_argument("--pair", default=d(None), metavar="NAME",
+                   help="a spec pair NAMEController.fmu, NAMEPlant.fmu (build --spec)")
+    p.add_argument("--controller", type=archive("FMU"), default=d(None), metavar="FMU",
+                   help="your own controller FMU (an interface like ours)")
+    p.add_argument("--plant", type=archive("FMU"), default=d(None), metavar="FMU",
+                   help="your own plant FMU (an interface like ours)")
+    p.add_argument("--param", type=param, action="append", default=d([]),
+                   metavar="INSTANCE.NAME=VALUE", help="set a parameter of the controller or the plant")
+
+
+def parser(prog):
+    common = Parser(add_help=False)
+    _global_options(common, defaults=False)
+    p = Parser(prog=prog, description=__doc__.split("\n\n")[0])
+    _global_options(p, defaults=True)
+    p.add_argument("--version", action="version", version=f"multiscale-fmu {VERSION}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+    add = lambda name, **kw: sub.add_parser(name, parents=[common], **kw)  # noqa: E731
+
+    b = add("build", help="build, validate and smoke-run the FMUs")
+    b.add_argument("--native", action="store_true", help="also the native C FMUs")
+    b.add_argument("--spec", help="a plant spec (JSON): its controller and plant, both flavours")
+    b.add_argument("--out", default="artifacts", help="output folder (default ./artifacts)")
+
+    s = add("step", help="one setpoint step (or a sequence) of the closed loop")
+    s.add_argument("--mode", choices=tuple(MODES), required=True, help="controller mode")
+    s.add_argument("--q-int", type=number("nonnegative"), default=1e12,
+                   help="LQ integral weight of the scalar controller (default 1e12)")
+    s.add_argument("--amplitude", type=number(), required=True, help="step size (m)")
+    s.add_argument("--duration", type=number("positive"), required=True, help="simulated time (s)")
+    s.add_argument("--step-at", type=number("nonnegative"), default=0.0, metavar="T",
+                   help="time of the setpoint step (s, default 0)")
+    s.add_argument("--order", choices=ORDERS, default="gauss-seidel")
+    s.add_argument("--noise-pos", type=number("nonnegative"), default=0.0, help="position noise sigma (m)")
+    s.add_argument("--noise-vel", type=number("nonnegative"), default=0.0,
+                   help="second-state noise sigma (m/s)")
+    s.add_argument("--load", type=value_at, action="append", default=[], metavar="N@T",
+                   help="load step of N at T seconds (repeatable)")
+    s.add_argument("--setpoint", type=value_at, action="append", default=[], metavar="X@T",
+                   help="further setpoint change to X at T seconds (repeatable)")
+    s.add_argument("--random-load", type=value_at, metavar="SIGMA@HZ",
+                   help="seeded band-limited random load: std SIGMA, Butterworth cutoff HZ")
+    s.add_argument("--seed", type=count(0), default=0, help="noise seed")
+    s.add_argument("--channel", type=count(1), default=1, help="tracked output that steps (1-based)")
+    s.add_argument("--out", required=True, help="output folder")
+
+    d = add("demo", help="the default scenario: multiscale vs conventional")
+    d.add_argument("--out", default=os.path.join("artifacts", "demo"))
+    d.add_argument("--seed", type=count(0), default=0)
+
+    pp = add("paper", help="reproduce the paper's Figs. 2-6 and claims")
+    pp.add_argument("--out", default=os.path.join("artifacts", "paper"))
+    pp.add_argument("--only", nargs="+", metavar="NAME", help="run only these experiments")
+
+    cl = add("claims", help="the paper's claims on a pair: multiscale vs conventional")
+    cl.add_argument("--channel", type=count(1), default=1, help="tracked output that steps (1-based)")
+    cl.add_argument("--amplitude", type=number(), default=1e-3, help="step size (default 1e-3)")
+    cl.add_argument("--duration", type=number("positive"), default=0.3, help="simulated time (s)")
+    cl.add_argument("--load", type=value_at, metavar="N@T", help="load step (default 0.2 at half time)")
+    cl.add_argument("--out", default=os.path.join("artifacts", "claims"))
+
+    sp = add("ssp", help="run an SSP 1.0 archive of FMUs with this master")
+    sp.add_argument("file", type=archive("SSP archive"))
+    sp.add_argument("--order", choices=ORDERS, default="jacobi")
+    sp.add_argument("--step", type=number("positive"), help="step size in s (default: the archive's)")
+    sp.add_argument("--stop", type=number("positive"), help="stop time in s (default: the archive's)")
+    sp.add_argument("--out", help="folder for result.csv")
+
+    cc = add("crosscheck", help="reference results in the FMI cross-check layout")
+    cc.add_argument("--out", default=os.path.join("artifacts", "cross-check"))
+
+    be = add("bench", help="cost per communication step and real-time factor")
+    be.add_argument("--duration", type=number("positive"), default=1.0)
+    be.add_argument("--repeat", type=count(1), default=3)
+    return p
+
+
+# -- checks before a run -----------------------------------------------------------------
+
+def _check_out(path, option="--out"):
+    try:
+        check_output_folder(path, option)
+    except ValueError as exc:
+        raise UsageError(f"argument {exc}") from None
+
+
+def _memory_check(n_steps, columns, option="--duration"):
+    """Refuse a record that would not fit: about 3 copies of n_steps x columns floats."""
+    need = 3 * 8 * n_steps * max(columns, 1)
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 8 * 2 ** 30
+    if need > total / 2:
+        raise UsageError(f"argument {option}: {n_steps} communication steps of {columns} "
+                         f"recorded signals need about {need / 2 ** 30:.1f} GiB, more than half of "
+                         f"this machine's {total / 2 ** 30:.1f} GiB: use a shorter run")
+
+
+def _typed(var, text, where):
+    try:
+        if var.type == "Real":
+            value = float(text)
+        elif var.type in ("Integer", "Enumeration"):
+            value = int(text)
+        elif var.type == "Boolean":
+            if text.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            value = text.lower() in ("true", "1")
+        else:
+            value = text
+    except ValueError:
+        raise UsageError(f"argument --param: {where}: expected a {var.type}, got {text!r}") from None
+    return value
+
+
+def _parameters(args, paths):
+    """--param values by instance, checked against the FMUs' modelDescriptions."""
+    out = {"controller": {}, "plant": {}}
+    for inst, name, text in args.param:
+        md = model_description(paths[inst])
+        variables = {v.name: v for v in md.modelVariables}
+        var = variables.get(name)
+        if var is None:
+            close = difflib.get_close_matches(name, list(variables), n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise UsageError(f"argument --param: {inst} has no variable {name!r}{hint}")
+        if var.causality not in ("parameter", "input"):
+            raise UsageError(f"argument --param: {inst}.{name} is an {var.causality}, not a "
+                             "parameter or an input")
+        out[inst][name] = _typed(var, text, f"{inst}.{name}")
+    return out
+
+
+def _fmus(args, kind="step"):
+    """The two FMUs of the run, readable and compatible; their paths."""
+    sc = Scenario(flavour=args.flavour, pair=args.pair, controller_fmu=args.controller,
+                  plant_fmu=args.plant)
+    try:
+        paths = scenario_paths(sc, args.fmus)
+    except FileNotFoundError as exc:
+        raise UsageError(f"argument --fmus: {exc}") from None
+    for inst, path in paths.items():
+        if not zipfile.is_zipfile(path):
+            raise UsageError(f"argument --{inst if getattr(args, inst) else 'fmus'}: {path} is not "
+                             "an FMU (not a zip archive; truncated?)")
+        try:
+            model_description(path)
+        except Exception as exc:  # noqa: BLE001 (fmpy's reasons vary)
+            raise UsageError(f"argument --{inst if getattr(args, inst) else 'fmus'}: {path}: not a "
+                             f"readable FMU ({exc})") from None
+    try:
+        loop = loop_signals(model_description(paths["controller"]), model_description(paths["plant"]))
+    except InterfaceError as exc:
+        raise UsageError(f"argument --controller/--plant: the FMUs do not make the loop: {exc}") from None
+    return paths, loop
+
+
+def _check_step(args):
+    paths, loop = _fmus(args)
+    params = _parameters(args, paths)
+    d, t0 = args.duration, args.step_at
+    if args.amplitude == 0:
+        raise UsageError("argument --amplitude: must not be 0")
+    if not t0 < d:
+        raise UsageError(f"argument --step-at: must lie in [0, {d:g}) s (before the end), got {t0:g}")
+    times = set()
+    for option, events in (("--load", args.load), ("--setpoint", args.setpoint)):
+        for at, _ in events:
+            if not t0 < at <= d:
+                raise UsageError(f"argument {option}: the time must lie in ({t0:g}, {d:g}] s (after "
+                                 f"the setpoint step at {t0:g} s and within the run), got {at:g}")
+    for at, _ in args.setpoint:
+        if at in times:
+            raise UsageError(f"argument --setpoint: two changes at {at:g} s")
+        times.add(at)
+    if args.random_load:
+        cutoff, sigma = args.random_load
+        if sigma < 0 or not 0 < cutoff < 0.5 / 2e-4:
+            raise UsageError(f"argument --random-load: expected SIGMA >= 0 and a cutoff in (0, "
+                             f"{0.5 / 2e-4:g}) Hz, got {sigma:g}@{cutoff:g}")
+    if args.channel > len(loop.setpoints):
+        raise UsageError(f"argument --channel: must lie in 1..{len(loop.setpoints)} (the tracked "
+                         f"outputs), got {args.channel}")
+    n = int(round(d / 2e-4)) + 1
+    _memory_check(n, 2 * (len(loop.setpoints) + len(loop.states)) + len(loop.commands) * 3
+                  + len(loop.loads) + len(loop.noises) + 3)
+    _check_out(args.out)
+    return params
+
+
+# -- commands ------------------------------------------------------------------------
+
+def _scenario(args, params, **kw):
+    band = None
+    if getattr(args, "random_load", None):
+        cutoff, sigma = args.random_load
+        band = (sigma, cutoff)
+    return Scenario(flavour=args.flavour, pair=args.pair, controller_fmu=args.controller,
+                    plant_fmu=args.plant, controller=params["controller"], plant=params["plant"],
+                    band_load=band, **kw)
+
+
+def _title(sc):
+    what = f"{sc.amplitude:g} step at {sc.step_time:g} s"
+    if sc.setpoints:
+        what = "step sequence " + ", ".join([f"{sc.amplitude:g}@{sc.step_time:g}"] +
+                                              [f"{v:g}@{t:g}" for t, v in sorted(sc.setpoints)])
+    loads = ", ".join(f"load {v:g} at {t:g} s" for t, v in sc.loads)
+    return f"{sc.label()}: {what}" + (f", {loads}" if loads else "") + f" ({sc.order})"
+
+
+def _write(out, result, sc, title):
+    """result.csv, metrics.json and response.png of one run; returns the metrics."""
+    from .plots import plot_responses
+
+    write_table(out / "result.csv", result.table)
+    metrics = window_metrics(sc, result) if len(result.table) > 1 else {}
+    if len(result.table) > 1:
+        metrics["segments"] = [{"event": label, **m} for label, m in segment_metrics(sc, result)]
+    write_json(out / "metrics.json", metrics)
+    if len(result.table) > 1:
+        plot_responses(out / "response.png", [(sc.label(), result)], sc.amplitude, title, sc.loads)
+    return metrics
+
+
+def _run(sc, fmu_dir, out, title):
+    """Simulate into ``out``; on failure write the partial result, then re-raise."""
+    try:
+        result = simulate(sc, fmu_dir, progress=sys.stderr.isatty())
+    except RunError as exc:
+        _write(out, exc.partial, sc, title + " (stopped by a failure)")
+        raise
+    return result, _write(out, result, sc, title)
+
+
+def _table(rows, keys=METRIC_KEYS):
+    width = max([40] + [len(label) + 2 for label, _ in rows])
+    head = f"{'run':<{width}}" + "".join(f"{k:>22}" for k in keys)
+    lines = [head, "-" * len(head)]
+    for label, m in rows:
+        lines.append(f"{label:<{width}}" + "".join(
+            f"{m[k]:>22.6g}" if isinstance(m.get(k), float) else f"{'-':>22}" for k in keys))
+    return "\n".join(lines)
+
+
+def cmd_step(args):
+    params = _check_step(args)
+    sc = _scenario(args, params, mode=args.mode, amplitude=args.amplitude, duration=args.duration,
+                   step_time=args.step_at, q_int=args.q_int, order=args.order,
+                   noise_pos=args.noise_pos, noise_vel=args.noise_vel, loads=list(args.load),
+                   setpoints=list(args.setpoint), seed=args.seed, channel=args.channel)
+    with output_folder(args.out) as out:
+        result, metrics = _run(sc, args.fmus, out, _title(sc))
+    steps = [(label, m) for label, m in segment_metrics(sc, result) if "overshoot_pct" in m]
+    loads = [(label, m) for label, m in segment_metrics(sc, result) if "peak_deviation_m" in m]
+    print(_table(steps))
+    if loads:
+        print()
+        print(_table(loads, LOAD_KEYS))
+    print(f"wrote {args.out}/result.csv, metrics.json, response.png")
+
+
+def cmd_demo(args):
+    from .plots import plot_responses
+
+    paths, _ = _fmus(args)
+    params = _parameters(args, paths)
+    _check_out(args.out)
+    runs, rows = [], []
+    with output_folder(args.out) as out:
+        for mode in ("multiscale", "conventional"):
+            sc = _scenario(args, params, mode=mode, amplitude=1e-3, duration=0.3, q_int=1e12,
+                           noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed)
+            (out / mode).mkdir()
+            result, metrics = _run(sc, args.fmus, out / mode, _title(sc))
+            runs.append((sc.label(), result))
+            rows.append((sc.label(), metrics))
+        noise = runs[0][1]["plant.n_pos"] if "plant.n_pos" in runs[0][1].columns else np.zeros(1)
+        plot_responses(out / "response.png", runs, 1e-3,
+                       "1-mm step, multiscale vs conventional optimal PI (q_int = 1e12), "
+                       f"noise {np.ptp(noise) * 1e9:.0f} nm p-p, load step {DEMO_LOAD[1]:g} N at "
+                       f"{DEMO_LOAD[0]:g} s", [DEMO_LOAD])
+        write_json(out / "metrics.json", {label.split(" ")[0]: m for label, m in rows})
+    print(f"position noise: sigma {DEMO_NOISE_POS * 1e9:g} nm, {np.ptp(noise) * 1e9:.1f} nm "
+          f"peak-to-peak; load step {DEMO_LOAD[1]:g} N at {DEMO_LOAD[0]:g} s")
+    print(_table(rows))
+    for label, m in rows:
+        print(f"{label}: load peak deviation {m['load1_peak_deviation_m'] * 1e6:.2f} µm, "
+              f"recovery to 5 % of the peak {m['load1_recovery_time_s'] * 1e3:.1f} ms")
+    print(f"wrote {args.out}/response.png and {args.out}/<mode>/result.csv, metrics.json, response.png")
+
+
+def cmd_paper(args):
+    from .paper import EXPERIMENTS, run_paper
+    from .report import claims
+
+    if args.pair or args.controller or args.plant or args.param:
+        raise UsageError("argument --pair/--controller/--plant/--param: the paper's experiments "
+                         "run the paper's maglev FMUs with their own parameters")
+    unknown = sorted(set(args.only or ()) - set(EXPERIMENTS))
+    if unknown:
+        raise UsageError(f"argument --only: unknown experiment(s) {', '.join(unknown)}; the "
+                         f"experiments are {', '.join(EXPERIMENTS)}")
+    _fmus(args)
+    _check_out(args.out)
+    print(f"reproducing the paper into {args.out}")
+    with output_folder(args.out) as out:
+        summary = run_paper(args.fmus, out, only=args.only, flavour=args.flavour)
+    for where, claim, paper, ours, verdict in claims(summary):
+        print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
+    print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
+
+
+def cmd_claims(args):
+    from .claims import pair_claims
+
+    paths, loop = _fmus(args)
+    if args.param:
+        raise UsageError("argument --param: claims runs the FMUs with their own parameters")
+    if args.channel > len(loop.setpoints):
+        raise UsageError(f"argument --channel: must lie in 1..{len(loop.setpoints)}, got {args.channel}")
+    if args.load and not 0 < args.load[0] < args.duration:
+        raise UsageError(f"argument --load: the time must lie in (0, {args.duration:g}) s, "
+                         f"got {args.load[0]:g}")
+    if args.amplitude == 0:
+        raise UsageError("argument --amplitude: must not be 0")
+    _check_out(args.out)
+    with output_folder(args.out) as out:
+        summary = pair_claims(args.fmus, out, pair=args.pair, flavour=args.flavour,
+                              channel=args.channel, amplitude=args.amplitude,
+                              duration=args.duration, load=args.load)
+    c = summary["claims"]
+    print(f"{summary['pair']} ({args.flavour}): step of output {args.channel} by {args.amplitude:g}")
+    print(f"  eq. 18, max |xi| multiscale / conventional: {c['eq18_integral_ratio']:.2e} -> "
+          f"{'holds' if c['eq18_holds'] else 'does not hold'}")
+    print(f"  overshoot: multiscale {c['overshoot_pct']['multiscale']:.2f} %, conventional "
+          f"{c['overshoot_pct']['conventional']:.2f} % -> "
+          f"{'much less' if c['less_overshoot'] else 'not much less'}")
+    print(f"  load: peak deviation {c['load_peak_deviation']:.4g}, responses differ by "
+          f"{c['load_response_difference']:.1e} of it -> "
+          f"{'the same rejection' if c['same_load_rejection'] else 'different'}")
+    print(f"wrote {args.out}/claims.png, claims.csv, claims.json")
+    if not (c["eq18_holds"] and c["less_overshoot"] and c["same_load_rejection"]):
+        return 3
+
+
+def cmd_ssp(args):
+    from .ssp import read_ssp, run_ssp
+
+    try:
+        system = read_ssp(args.file)
+    except Exception as exc:  # noqa: BLE001 (a broken archive: many reasons)
+        raise UsageError(f"argument file: {args.file}: not a readable SSP archive ({exc})") from None
+    if not (args.step or system.step_size) or (args.stop is None and system.stop_time is None):
+        raise UsageError(f"argument --step/--stop: {args.file} gives no step size or stop time: "
+                         "give them")
+    h = args.step or system.step_size
+    stop = args.stop if args.stop is not None else system.stop_time
+    _memory_check(int(round(stop / h)) + 1, 40, "--stop")
+    if args.out:
+        _check_out(args.out)
+    try:
+        result = run_ssp(args.file, order=args.order, step_size=args.step, stop_time=args.stop,
+                         progress=sys.stderr.isatty())
+    except RunError as exc:
+        if args.out:
+            with output_folder(args.out) as out:
+                write_table(out / "result.csv", exc.partial.table)
+                (out / "PARTIAL.txt").write_text(f"This run stopped before it ended: {exc}\n")
+        raise
+    last = result.table[-1]
+    print(f"{args.file}: {len(result.table)} steps of {result.h:g} s ({result.order})")
+    for name in result.columns[1:]:
+        print(f"  {name:<24} {last[name]: .9g}")
+    if args.out:
+        with output_folder(args.out) as out:
+            write_table(out / "result.csv", result.table)
+        print(f"wrote {args.out}/result.csv")
+
+
+def cmd_crosscheck(args):
+    from .crosscheck import write_cross_check
+
+    _check_out(args.out)
+    with output_folder(args.out) as out:
+        written = write_cross_check(args.fmus, out)
+    for model in written:
+        print(f"{model}: {args.out}")
+
+
+def cmd_bench(args):
+    from .bench import bench
+
+    _fmus(args)
+    bench(args.fmus, duration=args.duration, repeat=args.repeat, flavour=args.flavour, pair=args.pair)
+
+
+def cmd_build(args):
+    from fmu_src.fmu_build import BuildError, build
+    from fmu_src.maglev_core.spec import SpecError
+
+    try:
+        for fmu in build(args.out, native=args.native, spec=args.spec):
+            print(f"built {fmu}")
+    except SpecError as exc:
+        raise UsageError(f"argument --spec: {exc}") from None
+    except BuildError as exc:
+        print(f"{PROG}: build failed: {exc}", file=sys.stderr)
+        return 1
+
+
+COMMANDS = {"build": cmd_build, "step": cmd_step, "demo": cmd_demo, "paper": cmd_paper,
+            "claims": cmd_claims, "ssp": cmd_ssp, "crosscheck": cmd_crosscheck, "bench": cmd_bench}
+PROG = "multiscale-fmu"
+
+
+def main(argv=None, prog=None):
+    """Run a command; returns the exit status (0 ok, 1 a failed run, 2 a bad argument)."""
+    global PROG
+    PROG = prog or (Path(sys.argv[0]).name if Path(sys.argv[0]).name == "multiscale-fmu"
+                    else "python -m harness")
+    from . import scenario
+
+    scenario.BUILD_COMMAND = "multiscale-fmu build" if PROG == "multiscale-fmu" else "python build_fmu.py"
+    try:
+        args = parser(PROG).parse_args(argv)
+        for option in ("fmus",):
+            setattr(args, option, Path(getattr(args, option)))
+        status = COMMANDS[args.command](args)
+    except UsageError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
+    except (RunError, FmuError) as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
+    return status or 0

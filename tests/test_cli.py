@@ -1,0 +1,158 @@
+"""The command line, tried as a new user would: bad input refused in one line (exit 2) before
+anything runs, every option reaching the FMUs, outputs written whole."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.files import MARKER
+from harness.scenario import Scenario, simulate
+
+pytestmark = pytest.mark.fmu
+STEP = ["step", "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "0.02"]
+
+
+def run(capsys, argv):
+    status = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+@pytest.mark.parametrize("argv, says", [
+    (STEP[:-1] + ["-1", "--out", "{tmp}/o"], "argument --duration: must be > 0, got -1"),
+    (STEP[:-1] + ["nan", "--out", "{tmp}/o"], "argument --duration: expected a finite number"),
+    (STEP[:-1] + ["inf", "--out", "{tmp}/o"], "argument --duration: expected a finite number"),
+    (STEP[:-1] + ["0", "--out", "{tmp}/o"], "argument --duration: must be > 0"),
+    (STEP[:-1] + ["1e9", "--out", "{tmp}/o"], "GiB, more than half of this machine"),
+    (STEP + ["--load", "0.2@0", "--out", "{tmp}/o"], r"argument --load: the time must lie in \(0, 0.02\]"),
+    (STEP + ["--load", "0.2@-1", "--out", "{tmp}/o"], "argument --load: .*the time must be >= 0"),
+    (STEP + ["--load", "0.2@1", "--out", "{tmp}/o"], "argument --load: the time must lie in"),
+    (STEP + ["--load", "inf@0.01", "--out", "{tmp}/o"], "argument --load: expected finite VALUE@TIME"),
+    (STEP + ["--load", "0.2", "--out", "{tmp}/o"], "argument --load: expected VALUE@TIME"),
+    (STEP + ["--setpoint", "1e-3@0", "--out", "{tmp}/o"], "argument --setpoint: the time must lie in"),
+    (STEP + ["--step-at", "0.05", "--out", "{tmp}/o"], r"argument --step-at: must lie in \[0, 0.02\)"),
+    (STEP + ["--random-load", "0.1@5000", "--out", "{tmp}/o"], "argument --random-load"),
+    (STEP + ["--out", "{tmp}/afile"], "argument --out: .*is a file, not a folder"),
+    (STEP + ["--out", "{tmp}/foreign"], "argument --out: .*not empty and was not written by this tool"),
+    (STEP + ["--out", "{tmp}/o", "--channel", "2"], r"argument --channel: must lie in 1..1"),
+    (STEP + ["--out", "{tmp}/o", "--param", "controller.q_in=1"], "did you mean q_int"),
+    (STEP + ["--out", "{tmp}/o", "--param", "controller.u=1"], "controller.u is an output"),
+    (STEP + ["--out", "{tmp}/o", "--param", "stage.q_int=1"], "the instance must be controller or plant"),
+    (STEP + ["--out", "{tmp}/o", "--param", "controller.mode=two"], "expected a Integer"),
+    (STEP + ["--out", "{tmp}/o", "--plant", "{tmp}/truncated.fmu"], "argument --plant: .*not an FMU"),
+    (STEP + ["--out", "{tmp}/o", "--controller", "{fmus}/MaglevPlant.fmu"], "do not make the loop"),
+    (STEP + ["--out", "{tmp}/o", "--fmus", "{tmp}/nowhere"], "not found: run `python build_fmu.py` first"),
+    (["step", "--mode", "fast", "--amplitude", "1", "--duration", "1", "--out", "{tmp}/o"], "argument --mode: invalid choice"),
+    (["paper", "--only", "fig7", "--out", "{tmp}/o"], "argument --only: unknown experiment"),
+    (["ssp", "{tmp}/truncated.ssp"], "argument file: .*not an SSP archive"),
+    (["bench", "--repeat", "0"], "argument --repeat: must be >= 1"),
+    (["claims", "--load", "0.2@0.5", "--out", "{tmp}/o"], r"argument --load: the time must lie in \(0, 0.3\)"),
+])
+def test_a_bad_argument_is_refused_in_one_line(capsys, fmu_dir, tmp_path, argv, says):
+    import re
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "foreign").mkdir()
+    (tmp_path / "foreign" / "thesis.tex").write_text("mine")
+    data = (fmu_dir / "MaglevPlant.fmu").read_bytes()
+    (tmp_path / "truncated.fmu").write_bytes(data[:4000])
+    (tmp_path / "truncated.ssp").write_bytes((fmu_dir / "MultiscaleLoop.ssp").read_bytes()[:4000])
+    argv = [a.format(tmp=tmp_path, fmus=fmu_dir) for a in argv]
+    if "--fmus" not in argv:
+        argv = ["--fmus", str(fmu_dir)] + argv
+    status, out, err = run(capsys, argv)
+    assert status == 2
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert re.search(says, err), err
+    assert not (tmp_path / "o").exists()
+    assert (tmp_path / "foreign" / "thesis.tex").read_text() == "mine"
+
+
+def test_no_traceback_for_a_bad_argument_in_a_fresh_process(fmu_dir, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), *STEP[:-1], "-5",
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert proc.stderr.startswith("python -m harness: argument --duration")
+
+
+def test_negative_numbers_and_options_in_any_position(capsys, fmu_dir, tmp_path):
+    status, out, _ = run(capsys, ["step", "--mode", "multiscale", "--amplitude", "-1e-3",
+                                  "--duration", "0.05", "--load", "-0.1@0.04", "--out", tmp_path / "o",
+                                  "--fmus", fmu_dir, "--flavour", "native"])
+    assert status == 0
+    assert "setpoint 0 -> -0.001 at 0 s" in out and "load -0.1 at 0.04 s" in out
+    res = np.genfromtxt(tmp_path / "o" / "result.csv", delimiter=",", names=True)
+    ref = simulate(Scenario(amplitude=-1e-3, duration=0.05, loads=[(0.04, -0.1)], flavour="native"),
+                   fmu_dir)
+    assert np.allclose(res["plantx_pos"], ref["plant.x_pos"], rtol=1e-12, atol=0)
+
+
+def test_param_reaches_the_fmus_and_step_at_moves_the_step(capsys, fmu_dir, tmp_path):
+    status, out, _ = run(capsys, ["--fmus", fmu_dir, "step", "--mode", "conventional",
+                                  "--amplitude", "1e-3", "--duration", "0.1", "--step-at", "0.02",
+                                  "--param", "controller.q_int=1e10", "--param", "plant.a21=5600",
+                                  "--param", "controller.Ts=1e-4", "--out", tmp_path / "o"])
+    assert status == 0
+    ref = simulate(Scenario(mode="conventional", duration=0.1, step_time=0.02,
+                            controller={"q_int": 1e10, "Ts": 1e-4}, plant={"a21": 5600.0}), fmu_dir)
+    res = np.genfromtxt(tmp_path / "o" / "result.csv", delimiter=",", names=True)
+    assert np.array_equal(res["plantx_pos"], ref["plant.x_pos"])
+    assert np.all(res["controllerr"][res["time"] < 0.02 - 1e-12] == 0)
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["segments"][0]["event"] == "setpoint 0 -> 0.001 at 0.02 s"
+
+
+def test_your_own_fmus_with_a_compatible_interface(capsys, fmu_dir, tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    shutil.copy(fmu_dir / "MultiscaleControllerNative.fmu", mine / "AcmeController.fmu")
+    shutil.copy(fmu_dir / "MaglevPlant.fmu", mine / "Stage.fmu")
+    status, out, _ = run(capsys, ["step", "--mode", "multiscale", "--amplitude", "1e-3", "--duration",
+                                  "0.05", "--controller", mine / "AcmeController.fmu", "--plant",
+                                  mine / "Stage.fmu", "--out", tmp_path / "o"])
+    assert status == 0 and "setpoint 0 -> 0.001" in out
+
+
+def test_a_metrics_row_per_setpoint_segment_and_per_load(capsys, fmu_dir, tmp_path):
+    status, out, _ = run(capsys, ["--fmus", fmu_dir, "step", "--mode", "multiscale", "--amplitude", "1e-3",
+                                  "--duration", "0.3", "--setpoint", "0.5e-3@0.1", "--load", "0.2@0.2",
+                                  "--out", tmp_path / "o"])
+    assert status == 0
+    rows = [line for line in out.splitlines() if line.startswith(("setpoint", "load"))]
+    assert [r.split("  ")[0] for r in rows] == ["setpoint 0 -> 0.001 at 0 s",
+                                                 "setpoint 0.001 -> 0.0005 at 0.1 s", "load 0.2 at 0.2 s"]
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert len(metrics["segments"]) == 3 and metrics["load1_peak_deviation_m"] > 0
+
+
+def test_a_run_replaces_its_folder_and_a_failed_run_is_marked_partial(capsys, fmu_dir, tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / MARKER).write_text("")
+    (out / "stale.png").write_text("an earlier run's figure")
+    status, _, _ = run(capsys, ["--fmus", fmu_dir, *STEP, "--out", out])
+    assert status == 0 and not (out / "stale.png").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "metrics.json", "response.png",
+                                                           "result.csv"])
+    status, _, err = run(capsys, ["--fmus", fmu_dir, *STEP, "--out", out, "--param", "controller.r_u=-1"])
+    assert status == 1 and "r_u: the LQ input weight must be > 0" in err and err.count("\n") == 1
+    assert (out / "PARTIAL.txt").is_file() and (out / "result.csv").is_file()
+    assert not (out / "response.png").exists()
+
+
+def test_paper_only_writes_only_its_own_figures(capsys, fmu_dir, tmp_path):
+    out = tmp_path / "paper"
+    assert run(capsys, ["--fmus", fmu_dir, "paper", "--only", "fig5", "fig6", "--out", out])[0] == 0
+    assert run(capsys, ["--fmus", fmu_dir, "paper", "--only", "fig5", "--out", out])[0] == 0
+    report = (out / "report.md").read_text()
+    assert "fig5.png" in report and "fig6.png" not in report and not (out / "fig6.png").exists()
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0 and capsys.readouterr().out.strip() == "multiscale-fmu 0.1.0"
