@@ -153,7 +153,8 @@ class Fmu:
                 return text
         return ""
 
-    def _check(self, function, status):
+    def check(self, function, status):
+        """Raise :class:`FmuError` for a status worse than fmi2Warning (with the FMU's reason)."""
         if status > 1:
             raise FmuError(self.name, function, status, self.last_reason())
 
@@ -271,14 +272,19 @@ class Fmu:
 
     def set_real_at(self, vrs, address, n):
         """``fmi2SetReal`` of ``n`` values read from the float64 buffer at ``address``."""
-        self._check("fmi2SetReal", self._set_real(self.component, vrs, n, address))
+        self.check("fmi2SetReal", self._set_real(self.component, vrs, n, address))
 
     def get_real_at(self, vrs, address, n):
         """``fmi2GetReal`` of ``n`` values written to the float64 buffer at ``address``."""
-        self._check("fmi2GetReal", self._get_real(self.component, vrs, n, address))
+        self.check("fmi2GetReal", self._get_real(self.component, vrs, n, address))
 
     def do_step(self, t, h):
-        self._check("fmi2DoStep", self._do_step(self.component, t, h, 1))
+        self.check("fmi2DoStep", self._do_step(self.component, t, h, 1))
+
+    def raw_calls(self):
+        """The per-step fast path: ``(component, set_real, do_step, get_real)``, plain ctypes
+        functions taking raw addresses and returning the status (check it with :meth:`check`)."""
+        return self.component, self._set_real, self._do_step, self._get_real
 
     def __enter__(self):
         return self

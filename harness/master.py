@@ -1,20 +1,26 @@
-"""Fixed-step co-simulation master for FMI 2.0 co-simulation FMUs.
+"""Fixed-step co-simulation of FMI 2.0 co-simulation FMUs, in the concepts of libcosim and FMPy.
 
-Time is ``t_k = t0 + k h`` from the integer step counter. Two orders
-(DESIGN.md section 5):
+* The **lifecycle** (instantiate, initialize, terminate, free) belongs to the
+  caller; :func:`run` does it for the common case.
+* An **algorithm** (:class:`Algorithm`, ``order`` Gauss-Seidel or Jacobi)
+  steps initialized FMUs it does not own, over their connections.
+* **Sources** drive the inputs no FMU feeds: ``{(instance, variable): array}``,
+  sample k set before step k (setpoints, loads, noise; :mod:`harness.signals`).
+* A **recorder** (:class:`Recorder`) is given every communication point and
+  keeps every K-th row (and the last), in memory or appended to a CSV file.
 
-* ``gauss-seidel``: the FMUs step one after the other in the given order;
-  an input connected to an FMU earlier in the order gets that FMU's output
-  from *this* step (the plant sees the command computed at ``t_k``).
-* ``jacobi``: every FMU steps from the values exchanged at ``t_k``; an input
-  connected to any FMU gets its output from before this step (one step of
-  delay in each connection, as in libcosim's fixed-step algorithm).
+Time is ``t_k = t0 + k h`` from the integer step counter. The two orders
+(the README's co-simulation semantics):
 
-Record: for each FMU, ``IN[k]`` holds the inputs set before step k and
-``OUT[k]`` the outputs read at ``t_k`` (after step k-1, or after
-initialization for k = 0). The result table has one row per step, with
-``time`` first and a column ``<instance>.<variable>`` for every exchanged
-signal.
+* ``gauss-seidel``: the FMUs step one after the other in the given order; an
+  input connected to an FMU earlier in the order gets that FMU's output from
+  *this* step (the plant sees the command computed at ``t_k``);
+* ``jacobi``: every FMU steps from the values exchanged at ``t_k`` (one step
+  of delay in each connection, as in libcosim's fixed-step algorithm).
+
+Row k of the record holds, for each FMU, the inputs set before step k and the
+outputs read at ``t_k`` (after step k-1, or after initialization for k = 0);
+``time`` first, then a column ``<instance>.<variable>`` per exchanged signal.
 """
 
 import ctypes
@@ -26,7 +32,7 @@ import numpy as np
 
 from .fmu import FmuError
 
-__all__ = ["Connection", "RunError", "Result", "run", "ORDERS"]
+__all__ = ["Connection", "RunError", "Result", "Algorithm", "Recorder", "run", "ORDERS"]
 
 ORDERS = ("gauss-seidel", "jacobi")
 
@@ -43,13 +49,14 @@ class Connection:
 
 @dataclass
 class Result:
-    """Recorded run: ``table`` is a structured array with ``time`` first."""
+    """A recorded run: ``table`` is a structured array with ``time`` first."""
 
     table: np.ndarray
     order: str
     h: float
     messages: dict = field(default_factory=dict)
     step_wall_s: float = float("nan")     # wall time of the stepping loop alone
+    every: int = 1                        # the table keeps every K-th communication point
 
     def __getitem__(self, name):
         return self.table[name]
@@ -67,54 +74,231 @@ class RunError(RuntimeError):
         self.partial = partial
 
 
-class _Plan:
-    """Per-FMU buffers: inputs and outputs as float64 arrays with flat ctypes views."""
+class _Port:
+    """One FMU's exchange buffers: ``rows`` rows of inputs and of outputs, with flat ctypes views."""
 
-    def __init__(self, fmu, inputs, n):
+    def __init__(self, fmu, inputs, rows):
         self.fmu = fmu
         self.inputs = list(inputs)
         self.outputs = [v.name for v in fmu.md.modelVariables
                         if v.causality == "output" and v.type == "Real"]
         self.n_in, self.n_out = len(self.inputs), len(self.outputs)
-        self.IN = np.zeros((n, self.n_in))
-        self.OUT = np.zeros((n + 1, self.n_out))
+        self.IN = np.zeros((rows, self.n_in))
+        self.OUT = np.zeros((rows, self.n_out))
         self.in_vrs = (ctypes.c_uint * max(1, self.n_in))(*[fmu.vr(v) for v in self.inputs])
         self.out_vrs = (ctypes.c_uint * max(1, self.n_out))(*[fmu.vr(v) for v in self.outputs])
-        self.in_flat = (ctypes.c_double * self.IN.size).from_buffer(self.IN)
-        self.out_flat = (ctypes.c_double * self.OUT.size).from_buffer(self.OUT)
-        self.links = []          # (input column, source plan, source column, lag)
-
-    def column(self, name):
-        return self.inputs.index(name)
+        self.in_flat = (ctypes.c_double * max(1, self.IN.size)).from_buffer(self.IN)
+        self.out_flat = (ctypes.c_double * max(1, self.OUT.size)).from_buffer(self.OUT)
+        self.links = []          # (input column, source port, source column, same-step)
 
 
-def _progress(k, n, state):
+class Algorithm:
+    """Steps initialized FMUs over their connections, with sources on the other inputs.
+
+    Parameters
+    ----------
+    fmus : list of :class:`harness.fmu.Fmu`
+        Initialized instances, in Gauss-Seidel order.
+    connections : list of :class:`Connection`
+    sources : dict
+        ``{(instance, variable): array}``, at least ``n_steps`` samples each.
+    h, t0 : float
+        Communication step and start time.
+    order : {"gauss-seidel", "jacobi"}
+    rows : int
+        Rows of the exchange buffers: ``n_steps + 1`` to keep the whole run
+        in them (the recorder then copies nothing), or 2 (a recorder keeps
+        what it wants of each step).
+    """
+
+    def __init__(self, fmus, connections, sources, h, n_steps, order="gauss-seidel", t0=0.0, rows=2):
+        if order not in ORDERS:
+            raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
+        if not h > 0:
+            raise ValueError(f"step size must be > 0, got {h!r}")
+        by_name = {f.name: f for f in fmus}
+        position = {f.name: i for i, f in enumerate(fmus)}
+        for c in connections:
+            for inst in (c.src, c.dst):
+                if inst not in by_name:
+                    raise KeyError(f"connection {c}: no instance {inst!r}")
+        for (inst, var), values in sources.items():
+            if inst not in by_name:
+                raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
+            if len(values) < n_steps:
+                raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {n_steps} steps")
+        self.fmus, self.h, self.t0, self.order, self.rows = list(fmus), h, t0, order, rows
+        self.ports = {}
+        for f in fmus:
+            inputs = [c.dst_var for c in connections if c.dst == f.name]
+            inputs += [var for (inst, var) in sources if inst == f.name and var not in inputs]
+            self.ports[f.name] = _Port(f, inputs, rows)
+        for c in connections:
+            dst, src = self.ports[c.dst], self.ports[c.src]
+            same_step = order == "gauss-seidel" and position[c.src] < position[c.dst]
+            dst.links.append((dst.inputs.index(c.dst_var), src, src.outputs.index(c.src_var), same_step))
+        self.sources = [(self.ports[inst].inputs.index(var), self.ports[inst],
+                         np.ascontiguousarray(values, dtype=float))
+                        for (inst, var), values in sources.items()]
+        self.sequence = [self.ports[f.name] for f in fmus]
+
+    def read_outputs(self, k=0):
+        """Outputs at ``t_k`` into row k (after initialization: k = 0)."""
+        for p in self.sequence:
+            row = k % self.rows
+            p.fmu.get_real_at(p.out_vrs, ctypes.addressof(p.out_flat) + 8 * row * p.n_out, p.n_out)
+
+    def steps(self, k_from, k_to, recorder=None, progress=False):
+        """Communication steps ``k_from .. k_to - 1``; raises FmuError at a failed call.
+
+        ``recorder.keep(k)`` is called after step k, when row k is complete.
+        The per-step calls are the FMUs' raw ones (:meth:`Fmu.raw_calls`).
+        """
+        R, t0, h = self.rows, self.t0, self.h
+        plan = [(p.fmu, *p.fmu.raw_calls(), p.in_vrs, p.out_vrs, p.n_in, p.n_out, p.in_flat,
+                 ctypes.addressof(p.in_flat), ctypes.addressof(p.out_flat), 8 * p.n_in, 8 * p.n_out,
+                 [(col, src.out_flat, src.n_out, scol, same) for col, src, scol, same in p.links],
+                 [(col, values) for col, port, values in self.sources if port is p])
+                for p in self.sequence]
+        shown = [-1]
+        for k in range(k_from, k_to):
+            t = t0 + k * h
+            row, nxt = k % R, (k + 1) % R
+            for (fmu, comp, set_real, do_step, get_real, in_vrs, out_vrs, n_in, n_out, in_flat,
+                 in_addr, out_addr, in_stride, out_stride, links, sources) in plan:
+                base = row * n_in
+                for col, values in sources:
+                    in_flat[base + col] = values[k]
+                for col, src_flat, src_n, scol, same in links:
+                    in_flat[base + col] = src_flat[(nxt if same else row) * src_n + scol]
+                s = set_real(comp, in_vrs, n_in, in_addr + row * in_stride)
+                if s > 1:
+                    fmu.check("fmi2SetReal", s)
+                s = do_step(comp, t, h, 1)
+                if s > 1:
+                    fmu.check("fmi2DoStep", s)
+                s = get_real(comp, out_vrs, n_out, out_addr + nxt * out_stride)
+                if s > 1:
+                    fmu.check("fmi2GetReal", s)
+            if recorder is not None:
+                recorder.keep(k)
+            if progress:
+                _progress(k + 1, k_to, shown)
+        if progress:
+            sys.stderr.write("\n")
+
+    def columns(self):
+        """``(names, [(port, "IN" | "OUT", column)])`` of a record row, ``time`` excluded."""
+        names, where = [], []
+        for p in self.sequence:
+            for j, var in enumerate(p.inputs):
+                names.append(f"{p.fmu.name}.{var}")
+                where.append((p, "IN", j))
+            for j, var in enumerate(p.outputs):
+                names.append(f"{p.fmu.name}.{var}")
+                where.append((p, "OUT", j))
+        return names, where
+
+
+class Recorder:
+    """Keeps the rows of a run: every ``every``-th communication point and the last.
+
+    Parameters
+    ----------
+    algorithm : Algorithm
+    n_steps : int
+    every : int
+        Keep row k if ``k % every == 0`` or it is the last.
+    stream : path, optional
+        Append the kept rows to this CSV file (header first) in chunks of
+        ``chunk`` rows instead of keeping them; :meth:`table` then holds
+        none. Memory stays that of one chunk, whatever the run's length.
+    """
+
+    def __init__(self, algorithm, n_steps, every=1, stream=None, chunk=4096):
+        if every < 1:
+            raise ValueError(f"every must be >= 1, got {every!r}")
+        self.alg, self.n, self.every, self.stream = algorithm, n_steps, int(every), stream
+        self.names, self._where = algorithm.columns()
+        self.direct = algorithm.rows >= n_steps + 1 and every == 1 and stream is None
+        size = chunk if stream is not None else (0 if self.direct else (n_steps - 1) // self.every + 2)
+        self._rows = np.zeros((size, len(self.names) + 1))
+        self._count = 0               # rows kept (in memory, or in this chunk)
+        self._written = 0             # rows written to the stream
+        self._file = None
+        self.last = -1                # the latest step kept
+
+    def keep(self, k):
+        """Called after step k: row k (inputs of step k, outputs at t_k) is complete."""
+        if self.direct or not (k % self.every == 0 or k == self.n - 1):
+            self.last = k
+            return
+        row = k % self.alg.rows
+        dest = self._rows[self._count]
+        dest[0] = self.alg.t0 + k * self.alg.h
+        for i, (port, kind, j) in enumerate(self._where):
+            dest[i + 1] = (port.IN if kind == "IN" else port.OUT)[row, j]
+        self._count += 1
+        self.last = k
+        if self.stream is not None and self._count == len(self._rows):
+            self.flush()
+
+    def flush(self):
+        """Write the rows kept so far to the stream (stream mode)."""
+        if self.stream is None or self._count == 0:
+            return
+        if self._file is None:
+            self._file = open(self.stream, "w")
+            self._file.write(",".join(["time"] + self.names) + "\n")
+        np.savetxt(self._file, self._rows[:self._count], delimiter=",", fmt="%.17g")
+        self._written += self._count
+        self._count = 0
+
+    def close(self):
+        self.flush()
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def table(self, rows=None):
+        """The kept rows as a structured array (``rows``: how many steps were done, direct mode)."""
+        dtype = [(n, "f8") for n in ["time"] + self.names]
+        if self.direct:
+            rows = self.last + 1 if rows is None else rows
+            table = np.zeros(rows, dtype=dtype)
+            table["time"] = self.alg.t0 + np.arange(rows) * self.alg.h
+            for name, (port, kind, j) in zip(self.names, self._where):
+                table[name] = (port.IN if kind == "IN" else port.OUT)[:rows, j]
+            return table
+        table = np.zeros(self._count, dtype=dtype)
+        for i, name in enumerate(["time"] + self.names):
+            table[name] = self._rows[:self._count, i]
+        return table
+
+
+def _progress(k, n, shown):
     pct = (100 * k) // n
-    if pct != state[0]:
-        state[0] = pct
-        bar = "#" * (pct // 4)
-        sys.stderr.write(f"\r  co-simulation [{bar:<25}] {pct:3d}% ")
+    if pct != shown[0]:
+        shown[0] = pct
+        sys.stderr.write(f"\r  co-simulation [{'#' * (pct // 4):<25}] {pct:3d}% ")
         sys.stderr.flush()
 
 
 def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
-        start_values=None, progress=False):
-    """Initialize the FMUs, run ``n_steps`` communication steps, free them.
+        start_values=None, progress=False, every=1, stream=None):
+    """Initialize the FMUs, run ``n_steps`` communication steps, free them: the common lifecycle.
 
     Parameters
     ----------
     fmus : list of :class:`harness.fmu.Fmu`
         Instances in Gauss-Seidel order; each is initialized here and closed
         at the end, also after a failure.
-    connections : list of :class:`Connection`
-    signals : dict
-        ``{(instance, variable): array}``: the value set before step k is
-        ``array[k]``; length at least ``n_steps``.
-    h : float
-        Communication step size.
+    connections, signals, h, n_steps, order, t0
+        As for :class:`Algorithm` (``signals``: its sources).
     start_values : dict, optional
-        ``{instance: {variable: value}}`` set in initialization mode (the
-        signals' values at t0 for inputs that need one, for instance).
+        ``{instance: {variable: value}}`` set in initialization mode.
+    every, stream
+        As for :class:`Recorder`.
 
     Returns
     -------
@@ -124,107 +308,37 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     ------
     RunError
         An FMI call failed; the message names the instance, function, status
-        and the FMU's reason; ``partial`` holds the rows computed before.
+        and the FMU's reason; ``partial`` holds the rows recorded before.
     """
-    # Check the arguments
-    if order not in ORDERS:
-        raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
-    if not (h > 0):
-        raise ValueError(f"step size must be > 0, got {h!r}")
-    by_name = {f.name: f for f in fmus}
-    position = {f.name: i for i, f in enumerate(fmus)}
-    for c in connections:
-        for inst in (c.src, c.dst):
-            if inst not in by_name:
-                raise KeyError(f"connection {c}: no instance {inst!r}")
-    for (inst, var), values in signals.items():
-        if inst not in by_name:
-            raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
-        if len(values) < n_steps:
-            raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {n_steps} steps")
-
-    # Plans: inputs are the connected ones plus the driven ones
-    plans = {}
-    for f in fmus:
-        inputs = [c.dst_var for c in connections if c.dst == f.name]
-        inputs += [var for (inst, var) in signals if inst == f.name and var not in inputs]
-        plans[f.name] = _Plan(f, inputs, n_steps)
-    for c in connections:
-        dst, src = plans[c.dst], plans[c.src]
-        earlier = position[c.src] < position[c.dst]
-        lag = 1 if (order == "gauss-seidel" and earlier) else 0
-        dst.links.append((dst.column(c.dst_var), src, src.outputs.index(c.src_var), lag))
-    for (inst, var), values in signals.items():
-        plans[inst].IN[:, plans[inst].column(var)] = np.asarray(values, dtype=float)[:n_steps]
-    sequence = [plans[f.name] for f in fmus]
-
+    direct = every == 1 and stream is None
+    alg = Algorithm(fmus, connections, signals, h, n_steps, order, t0,
+                    rows=n_steps + 1 if direct else 2)
+    recorder = Recorder(alg, n_steps, every, stream)
     k = 0
     try:
-        # Initialize, then read the outputs at t0
         start_values = start_values or {}
         for f in fmus:
             f.initialize(t0, start_values.get(f.name))
-        for p in sequence:
-            p.fmu.get_real_at(p.out_vrs, ctypes.addressof(p.out_flat), p.n_out)
-
-        # Step: local names keep the loop free of attribute look-ups
-        steps = [(p.fmu, p.fmu.component, p.fmu._set_real, p.fmu._do_step, p.fmu._get_real,
-                  p.in_vrs, p.out_vrs, p.n_in, p.n_out, p.in_flat, ctypes.addressof(p.in_flat),
-                  ctypes.addressof(p.out_flat), 8 * p.n_in, 8 * p.n_out,
-                  [(col, src.out_flat, src.n_out, scol, lag) for col, src, scol, lag in p.links])
-                 for p in sequence]
-        state = [-1]
+        alg.read_outputs(0)
         wall0 = time.perf_counter()
-        for k in range(n_steps):
-            t = t0 + k * h
-            for (fmu, comp, set_real, do_step, get_real, in_vrs, out_vrs, n_in, n_out,
-                 in_flat, in_addr, out_addr, in_stride, out_stride, links) in steps:
-                base = k * n_in
-                for col, src_flat, src_n, scol, lag in links:
-                    in_flat[base + col] = src_flat[(k + lag) * src_n + scol]
-                s = set_real(comp, in_vrs, n_in, in_addr + k * in_stride)
-                if s > 1:
-                    fmu._check("fmi2SetReal", s)
-                s = do_step(comp, t, h, 1)
-                if s > 1:
-                    fmu._check("fmi2DoStep", s)
-                s = get_real(comp, out_vrs, n_out, out_addr + (k + 1) * out_stride)
-                if s > 1:
-                    fmu._check("fmi2GetReal", s)
-            if progress:
-                _progress(k + 1, n_steps, state)
+        alg.steps(0, n_steps, recorder, progress)
         step_wall = time.perf_counter() - wall0
-        if progress:
-            sys.stderr.write("\n")
     except FmuError as exc:
         if progress:
             sys.stderr.write("\n")
-        t_fail = t0 + k * h
-        partial = _table(sequence, t0, h, k)
-        raise RunError(f"at t = {t_fail:.6g} s (step {k}): {exc}", _result(partial, order, h, fmus)) from None
+        k = recorder.last + 1
+        recorder.close()
+        partial = _result(recorder.table(k) if direct else recorder.table(), order, h, fmus, every)
+        raise RunError(f"at t = {t0 + k * h:.6g} s (step {k}): {exc}", partial) from None
     finally:
         for f in fmus:
             f.close()
-    result = _result(_table(sequence, t0, h, n_steps), order, h, fmus)
+    recorder.close()
+    result = _result(recorder.table(n_steps) if direct else recorder.table(), order, h, fmus, every)
     result.step_wall_s = step_wall
     return result
 
 
-def _result(table, order, h, fmus):
-    return Result(table=table, order=order, h=h, messages={f.name: list(f.messages) for f in fmus})
-
-
-def _table(sequence, t0, h, rows):
-    """Structured array of the first ``rows`` steps: time, inputs, outputs."""
-    names, cols = ["time"], [t0 + np.arange(rows) * h]
-    for p in sequence:
-        for j, var in enumerate(p.inputs):
-            names.append(f"{p.fmu.name}.{var}")
-            cols.append(p.IN[:rows, j])
-        for j, var in enumerate(p.outputs):
-            names.append(f"{p.fmu.name}.{var}")
-            cols.append(p.OUT[:rows, j])
-    table = np.zeros(rows, dtype=[(n, "f8") for n in names])
-    for n, c in zip(names, cols):
-        table[n] = c
-    return table
+def _result(table, order, h, fmus, every=1):
+    return Result(table=table, order=order, h=h, messages={f.name: list(f.messages) for f in fmus},
+                  every=every)

@@ -315,7 +315,10 @@ class Child:
     def do_FreeFMUstate(self, call):
         p = self._slot(call["slot"])
         st = self.f["fmi2FreeFMUstate"](self.comp_for(call), ctypes.byref(p))
-        return {"st": st, "slot_null": p.value is None}
+        nulled = p.value is None
+        if st == OK:
+            p.value = None                 # never pass a freed state again, whatever the FMU did
+        return {"st": st, "slot_null": nulled}
 
     def do_SerializedFMUstateSize(self, call):
         p = self.slots.get(call["slot"])
@@ -676,7 +679,7 @@ class FmuInfo:
         else:
             kind = "generic"
         return cls(path, path.stem, md.coSimulation.modelIdentifier, md.guid, flavour, kind,
-                   variables, by_key, by_name, deps, [c for c in (md.logCategories or [])])
+                   variables, by_key, by_name, deps, [c.name for c in (md.logCategories or [])])
 
     def of(self, causality, type_=None):
         return [v for v in self.variables if v.causality == causality and (type_ is None or v.type == type_)]
@@ -864,8 +867,6 @@ class Judge:
         if f == "GetTypesPlatform":
             return Expect((None,), value="default")
         if f == "Instantiate":
-            if m.phase != S_START:
-                raise ValueError("fmi2Instantiate while an instance is alive: generator bug")
             bad = self.instantiate_problem(call)
             if bad:
                 return Expect(("null",), "badarg", bad,
@@ -1210,8 +1211,12 @@ class Judge:
             self._unsync_if_alive()
             return [(RUNNER, res["child_error"])]
         actual = self._actual(f, res)
-        # slot and blob bookkeeping follows what the child reports, in sync or not
-        if exp.checked and actual in exp.statuses:
+        if f == "Instantiate":              # the child forgets its FMU states (and, after an
+            self.slots, self.sized = {}, {}  # unexpected non-NULL instance, leaks that one)
+            if self.m.phase != S_START:
+                self.m = Model(phase=S_START, epoch=self.m.epoch)
+        matched = exp.checked and actual in exp.statuses
+        if matched:
             tr = exp.on.get(actual)
             if tr is not None:
                 tr(res)
@@ -1222,15 +1227,30 @@ class Judge:
             self._resync(call, exp, res, actual)
         else:
             self._follow_unchecked(call, res, actual)
-        if f in ("GetFMUstate", "DeSerializeFMUstate", "FreeFMUstate") and res.get("slot_null") is not None:
+        out += self._slot_bookkeeping(call, exp, res, actual, matched)
+        return out
+
+    def _slot_bookkeeping(self, call, exp, res, actual, matched):
+        """FMU states and blobs follow what the child reports, in sync or not."""
+        f = call["f"]
+        out = []
+        if call.get("null") and f != "DeSerializeFMUstate" and f != "GetFMUstate":
+            return out
+        if f in ("GetFMUstate", "DeSerializeFMUstate"):
             slot = call["slot"]
-            if res["slot_null"]:
+            if res.get("slot_null"):
+                if actual == OK and matched and not call.get("null"):
+                    out.append((WRONG_VALUE, f"fmi2{f} returned fmi2OK and a NULL FMU state"))
                 self.slots[slot] = None
-            elif not (exp.checked and actual in exp.statuses) or actual != OK:
-                if not (f == "DeSerializeFMUstate" and exp.checked and actual in exp.statuses):
-                    self.slots[slot] = self.slots.get(slot) if actual == ERROR and f == "FreeFMUstate" \
-                        else "unknown"
-        if f == "SerializeFMUstate" and actual != OK:
+            elif not ((matched or not exp.checked) and actual == OK):
+                self.slots[slot] = "unknown"
+        elif f == "FreeFMUstate" and actual == OK:
+            if matched and res.get("slot_null") is False and self.slots.get(call["slot"]) is not None:
+                out.append((WRONG_VALUE, "fmi2FreeFMUstate returned fmi2OK without setting the "
+                            "state to NULL"))
+            self.slots[call["slot"]] = None
+            self.sized.pop(call["slot"], None)
+        elif f == "SerializeFMUstate" and actual != OK:
             self.blobs[call["blob"]] = None
         return out
 
@@ -2032,7 +2052,8 @@ class Report:
 
 
 def judge_run(fmu, seq, run, report):
-    """Replay the judge over one sequence's actual results, adding mismatches to ``report``."""
+    """Replay the judge over one sequence's actual results, adding mismatches to ``report`` (at
+    most one per call and category)."""
     judge = Judge(fmu)
     report.sequences += 1
     calls = seq.calls
@@ -2044,7 +2065,11 @@ def judge_run(fmu, seq, run, report):
         report.coverage[(call["f"], phase)] += 1
         if exp.checked:
             report.checked += 1
+        found = {}
         for cat, text in judge.advance(call, exp, res):
+            found.setdefault(cat, []).append(text)
+        for cat, texts in found.items():
+            text = "; ".join(texts[:4]) + (f"; and {len(texts) - 4} more" if len(texts) > 4 else "")
             report.add(Mismatch(fmu.name, seq.id, i, cat, text, calls, res, phase))
     if run.fault:
         fault = run.fault
@@ -2054,7 +2079,7 @@ def judge_run(fmu, seq, run, report):
         where = "at exit, after the last call" if fault["kind"].startswith("exit") else "during this call"
         text = f"{fault['kind']} ({fault['how']}) {where}"
         if fault.get("batch_position"):
-            text += f"; sequence {fault['batch_position'] + 1} in its process"
+            text += f" (after {fault['batch_position']} other sequence(s) in the same process)"
         tail = fault.get("stderr", "").strip().splitlines()[-3:]
         if tail:
             text += "; stderr: " + " | ".join(tail)[:400]
@@ -2130,10 +2155,11 @@ def show_trace(fmu, seq, run, out=sys.stdout):
         phase = judge.m.phase
         exp = judge.expect(call)
         if i >= len(run.results):
-            print(f"{i:3d} [{phase}] {fmt_call(call)}  -> not performed"
-                  + (f" ({run.fault['kind']}: {run.fault['how']})" if run.fault and i == run.fault['call'] else ""),
-                  file=out)
-            continue
+            what = f" ({run.fault['kind']}: {run.fault['how']})" if run.fault and i == run.fault['call'] else ""
+            print(f"{i:3d} [{phase}] {fmt_call(call)}  -> not performed{what}", file=out)
+            if len(seq.calls) > i + 1:
+                print(f"    ... and {len(seq.calls) - i - 1} more call(s) not performed", file=out)
+            break
         res = run.results[i]
         probs = judge.advance(call, exp, res)
         expected = "unchecked" if not exp.checked else "/".join(

@@ -265,13 +265,13 @@ def test_cli_step_writes_results_and_metrics(fmu_dir, tmp_path):
     assert len(t) == 501 and t[-1] == pytest.approx(0.1, abs=1e-12)
 
 
-def test_cli_failure_is_one_line_and_nonzero(tmp_path):
+def test_cli_missing_fmus_is_one_line_naming_the_build_command(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(tmp_path), "step",
                            "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "0.1",
                            "--out", str(tmp_path / "x")], capture_output=True, text=True)
-    assert proc.returncode == 1
+    assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
-    assert proc.stderr.startswith("harness: ") and "build_fmu.py" in proc.stderr
+    assert proc.stderr.startswith("python -m harness: ") and "build_fmu.py" in proc.stderr
 
 
 EXIT_CLEANLY = textwrap.dedent("""
