@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import numpy.lib.recfunctions as rfn
 
+from fmu_src.maglev_core.law import MODE_TABLE
+
 from . import signals as sig
 from .fmu import Fmu, model_description
 from .loop import loop_signals
@@ -31,7 +33,9 @@ __all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_m
 #: Communication step of the paper's DSP: 5 kHz.
 H = 2e-4
 
-MODES = {"conventional": 0, "multiscale": 1, "switching": 2, "reset": 3}
+#: Mode names (the command line's) -> the controller's ``mode``, from the control core's table.
+MODES = {name: value for value, (name, _, _) in MODE_TABLE.items()}
+LABELS = {name: label for _, (name, label, _) in MODE_TABLE.items()}
 FLAVOURS = {"python": "", "native": "Native"}
 #: The command that builds the FMUs in this install (the CLI sets it): named when one is missing.
 BUILD_COMMAND = "python build_fmu.py"
@@ -84,9 +88,7 @@ class Scenario:
         return int(round(self.duration / self.h)) + 1
 
     def label(self):
-        names = {"multiscale": "multiscale", "conventional": "conventional optimal PI",
-                 "switching": "gain switching", "reset": "integral reset"}
-        name = names.get(self.mode, self.mode)
+        name = LABELS.get(self.mode, self.mode)
         return name if self.pair else f"{name} (q_int = {self.q_int:g})"
 
 

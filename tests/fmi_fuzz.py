@@ -1800,26 +1800,26 @@ class Generator:
     def step(self):
         phase = self.phase
         if phase == S_START:
-            if self.p(0.5):
+            if self.p(0.3):
                 self.null_call()
             else:
                 self.emit({"f": "FreeInstance"})
                 self.instantiate()
             return
         actions = {
-            S_INST: [("setup", 12 if self.judge.m.t_start is None else 3), ("params", 18), ("invalid", 3),
-                     ("inputs", 7), ("enter", 25), ("state", 5), ("debug", 2), ("illegal", 8),
-                     ("badvr", 3), ("null", 2), ("reset", 2), ("unsupported", 1.5), ("free", 1)],
-            S_INIT: [("params", 18), ("invalid", 3), ("inputs", 9), ("get", 14), ("exit", 30),
-                     ("state", 5), ("debug", 1), ("illegal", 6), ("badvr", 3), ("null", 2),
-                     ("reset", 2), ("unsupported", 1), ("free", 1)],
-            S_STEP: [("stepblock", 45), ("get", 7), ("state", 10), ("status", 5), ("terminate", 4),
-                     ("reset", 3), ("illegal", 6), ("badstep", 5), ("badvr", 2), ("null", 2),
+            S_INST: [("setup", 12 if self.judge.m.t_start is None else 3), ("params", 16), ("invalid", 2),
+                     ("inputs", 6), ("enter", 28), ("state", 3), ("debug", 1.5), ("illegal", 4.5),
+                     ("badvr", 2), ("null", 1), ("reset", 1), ("unsupported", 1), ("free", 0.7)],
+            S_INIT: [("params", 16), ("invalid", 2), ("inputs", 8), ("get", 12), ("exit", 34),
+                     ("state", 4), ("debug", 1), ("illegal", 4.5), ("badvr", 2), ("null", 1),
+                     ("reset", 1), ("unsupported", 1), ("free", 0.7)],
+            S_STEP: [("stepblock", 48), ("get", 6), ("state", 10), ("status", 5), ("terminate", 7),
+                     ("reset", 3), ("illegal", 5), ("badstep", 4), ("badvr", 2), ("null", 1.5),
                      ("unsupported", 1), ("debug", 1), ("free", 1), ("inputs", 3)],
-            S_TERM: [("get", 15), ("status", 15), ("reset", 30), ("state", 10), ("illegal", 15),
-                     ("free", 10), ("null", 2), ("debug", 2)],
-            S_ERR: [("reset", 35), ("restore", 22), ("get", 10), ("illegal", 14), ("state", 6),
-                    ("free", 8), ("null", 2), ("debug", 2), ("unsupported", 1)],
+            S_TERM: [("get", 12), ("status", 14), ("reset", 22), ("state", 10), ("illegal", 28),
+                     ("free", 8), ("null", 2), ("debug", 2)],
+            S_ERR: [("reset", 36), ("restore", 22), ("get", 9), ("illegal", 13), ("state", 6),
+                    ("free", 7), ("null", 1.5), ("debug", 2), ("unsupported", 1)],
         }[phase]
         a = self.weighted(actions)
         {"setup": self.setup_experiment, "params": self.set_params, "invalid": self.set_invalid_param,

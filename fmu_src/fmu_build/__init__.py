@@ -81,6 +81,7 @@ def build(out_dir, native=False, spec=None, win64=None):
     (controller, plant), scripts = _interfaces(spec)
     from maglev_core.spec import loop_connections
 
+    from .docs import variable_table
     from .native import build_native
     from .python_fmu import build_python_fmu, compile_shim
     from .smoke import smoke_run
@@ -102,6 +103,9 @@ def build(out_dir, native=False, spec=None, win64=None):
                 script.write_text(text)
             fmu = _validate(build_python_fmu(script, iface, out_dir, Path(tmp) / iface.kind, shim))
             built.append(fmu)
+            table = out_dir / f"{iface.model_identifier}.variables.md"
+            table.write_text(variable_table(iface))
+            built.append(table)
             pairs.setdefault("", {})[iface.kind] = fmu
         if native:
             for iface in (controller, plant):

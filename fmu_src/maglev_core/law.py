@@ -57,7 +57,7 @@ from .errors import DesignError
 from .plant import as_matrix, check_period, check_plant, zoh
 
 __all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES",
-           "law_matrices", "sample_count", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
+           "MODE_TABLE", "law_matrices", "sample_count", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
 
 #: Most samples one communication step may take (a bound on the work of one fmi2DoStep).
 MAX_SAMPLES = 1e6
@@ -66,10 +66,18 @@ CONVENTIONAL = 0
 MULTISCALE = 1
 GAIN_SWITCHING = 2
 INTEGRAL_RESET = 3
-MODES = {CONVENTIONAL: "conventional optimal PI (eq. 6)",
-         MULTISCALE: "multiscale model following (eq. 7-12)",
-         GAIN_SWITCHING: "gain switching between two designs, ramped (Sec. III)",
-         INTEGRAL_RESET: "integral reset until the new setpoint is reached (Sec. III)"}
+
+#: The one table of the control laws: value of ``mode`` -> (name on the command line, label
+#: in tables and figures, description).
+MODE_TABLE = {
+    CONVENTIONAL: ("conventional", "conventional optimal PI", "conventional optimal PI (eq. 6)"),
+    MULTISCALE: ("multiscale", "multiscale", "multiscale model following (eq. 7-12)"),
+    GAIN_SWITCHING: ("switching", "gain switching",
+                     "gain switching between two designs, ramped (Sec. III)"),
+    INTEGRAL_RESET: ("reset", "integral reset",
+                     "integral reset until the new setpoint is reached (Sec. III)"),
+}
+MODES = {value: description for value, (_, _, description) in MODE_TABLE.items()}
 
 
 def law_matrices(A, B, Cp, design: PIDesign, Ts, mode):

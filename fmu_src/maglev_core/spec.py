@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DesignError
+from .law import MODE_TABLE
 
 __all__ = ["SpecError", "Spec", "load_spec", "builtin_spec", "Var", "Interface", "NAMED_UNITS",
            "SPEC_DIR", "CONTROLLER_KEYS", "PLANT_KEYS"]
@@ -68,7 +69,7 @@ NAMED_UNITS = {
 
 #: Units of the first version's scalar interface (the paper's x-axis), by name.
 LEGACY_UNITS = {
-    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m.s": {"m": 1, "s": 1}, "s": {"s": 1},
+    "1": {}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m.s": {"m": 1, "s": 1}, "s": {"s": 1},
     "N": {"kg": 1, "m": 1, "s": -2}, "1/s": {"s": -1}, "1/s2": {"s": -2},
     "m/(N.s)": {"kg": -1, "s": 1}, "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
     "N/(m.s)": {"kg": 1, "s": -3}, "m/(N.s2)": {"kg": -1}, "1/m2": {"m": -2},
@@ -389,9 +390,7 @@ def _problem_base(spec, kind):
             "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p))}
 
 
-_MODE_TEXT = ("Control law: 0 conventional optimal PI (eq. 6), 1 multiscale model following "
-              "(eq. 7-12), 2 gain switching with a ramp (Sec. III), 3 integral reset until the "
-              "setpoint is reached (Sec. III)")
+_MODE_TEXT = "Control law: " + ", ".join(f"{value} {text}" for value, (_, _, text) in MODE_TABLE.items())
 _DESIGN_TEXT = ("Gain design: 0 continuous LQ as in the paper (default), 1 discrete LQ of the "
                 "model sampled at Ts")
 _SWITCHING_VARS = (
@@ -464,7 +463,7 @@ def _structured_controller(spec):
                   f"({spec.state_names[j]})", 0.0, ("xm0", j)) for j in range(n)]
     rows += [_par(name, unit(sec), text, getattr(spec, name), (name,))
              for name, _, text in _SWITCHING_VARS]
-    rows += [_par("reset_band", None, "Mode 3: the integral restarts once every |C' y - r| <= "
+    rows += [_par("reset_band", unit({}), "Mode 3: the integral restarts once every |C' y - r| <= "
                   "reset_band * |setpoint change|, in (0, 1)", spec.reset_band, ("reset_band",))]
     calc = lambda name, u, text, target: Var(name, "Real", "calculatedParameter", "fixed",  # noqa: E731
                                             unit(u), text, None, (target,))
@@ -535,7 +534,7 @@ def _check_scalar_spec(spec):
 
 
 def _model_parameters(spec, whose):
-    rows = (("a11", "1/s", "A[1,1]", (0, 0)), ("a12", None, "A[1,2] (m/s per m/s)", (0, 1)),
+    rows = (("a11", "1/s", "A[1,1]", (0, 0)), ("a12", "1", "A[1,2] (m/s per m/s)", (0, 1)),
             ("a21", "1/s2", "A[2,1]", (1, 0)), ("a22", "1/s", "A[2,2]", (1, 1)))
     out = [_par(name, unit, f"{whose} {entry}", float(spec.A[ij]), ("A",) + ij)
            for name, unit, entry, ij in rows]
@@ -550,10 +549,10 @@ def _scalar_controller(spec):
     rows = [
         Var("r", "Real", "input", "continuous", "m", "Position setpoint y'_R, sampled at t0 + j*Ts", 0.0, (("r", 0),)),
         Var("y_pos", "Real", "input", "continuous", "m", "Measured position, sampled at t0 + j*Ts", 0.0, (("y", 0),)),
-        Var("y_vel", "Real", "input", "continuous", "m/s", "Measured second state (velocity), sampled at t0 + j*Ts", 0.0, (("y", 1),)),
+        Var("y_vel", "Real", "input", "continuous", "m/s", "Measured second state x2 = dx/dt + 5.69 x (m/s; the suffix _vel is historical: x2 is not the velocity, which is x2 - 5.69 x_pos), sampled at t0 + j*Ts", 0.0, (("y", 1),)),
         Var("u", "Real", "output", "discrete", "N", "Force command from the latest sample, held until the next one", 0.0, (("u", 0),)),
         Var("xm_pos", "Real", "output", "discrete", "m", "Reference-model position after the latest sample (its value for the next sample)", 0.0, (("xm", 0),)),
-        Var("xm_vel", "Real", "output", "discrete", "m/s", "Reference-model second state after the latest sample", 0.0, (("xm", 1),)),
+        Var("xm_vel", "Real", "output", "discrete", "m/s", "Reference-model second state x2 (dx/dt + 5.69 x, as y_vel) after the latest sample", 0.0, (("xm", 1),)),
         Var("xi", "Real", "output", "discrete", "m.s", "Integral state after the latest sample (forward Euler)", 0.0, (("xi", 0),)),
         _par("mode", None, _MODE_TEXT, 1, ("mode",), type_="Integer"),
         _par("design", None, _DESIGN_TEXT, 0, ("design",), type_="Integer"),
@@ -564,10 +563,10 @@ def _scalar_controller(spec):
         *_model_parameters(spec, "Controller's plant model"),
         _par("Ts", "s", "Sample period of the control law, > 0", spec.Ts, ("Ts",)),
         _par("xm0_pos", "m", "Initial reference-model position", 0.0, ("xm0", 0)),
-        _par("xm0_vel", "m/s", "Initial reference-model second state", 0.0, ("xm0", 1)),
+        _par("xm0_vel", "m/s", "Initial reference-model second state x2 (5.69 xm0_pos for a model at rest)", 0.0, ("xm0", 1)),
         _par("q_int_track", "1/(m2.s2)", "Mode 2: integral weight of the tracking design used right after a setpoint change", float(Qt[2, 2]), ("Q_track", 2, 2)),
         *[_par(name, unit, text, getattr(spec, name), (name,)) for name, unit, text in _SWITCHING_VARS],
-        _par("reset_band", None, "Mode 3: the integral restarts once |y_pos - r| <= reset_band * |setpoint change|, in (0, 1)", spec.reset_band, ("reset_band",)),
+        _par("reset_band", "1", "Mode 3: the integral restarts once |y_pos - r| <= reset_band * |setpoint change|, in (0, 1)", spec.reset_band, ("reset_band",)),
         Var("K_pos", "Real", "calculatedParameter", "fixed", "N/m", "Resulting LQ gain on the position, K_C[1]", None, (("K_C", 0, 0),)),
         Var("K_vel", "Real", "calculatedParameter", "fixed", "N.s/m", "Resulting LQ gain on the second state, K_C[2]", None, (("K_C", 0, 1),)),
         Var("K_int", "Real", "calculatedParameter", "fixed", "N/(m.s)", "Resulting LQ gain on the integral, K_I", None, (("K_I", 0, 0),)),
@@ -590,14 +589,14 @@ def _scalar_plant(spec):
         Var("u", "Real", "input", "continuous", "N", "Force command, held over the communication step", 0.0, (("u", 0),)),
         Var("d", "Real", "input", "continuous", "N", "Input (load) disturbance added to u, held over the step", 0.0, (("d", 0),)),
         Var("n_pos", "Real", "input", "continuous", "m", "Position measurement noise at the end of the next step", 0.0, (("n", 0),)),
-        Var("n_vel", "Real", "input", "continuous", "m/s", "Second-state measurement noise at the end of the next step", 0.0, (("n", 1),)),
+        Var("n_vel", "Real", "input", "continuous", "m/s", "Measurement noise of the second state x2 at the end of the next step", 0.0, (("n", 1),)),
         Var("y_pos", "Real", "output", "continuous", "m", "Measured position x_pos + n_pos", float(x0[0]), (("y", 0),)),
-        Var("y_vel", "Real", "output", "continuous", "m/s", "Measured second state x_vel + n_vel", float(x0[1]), (("y", 1),)),
+        Var("y_vel", "Real", "output", "continuous", "m/s", "Measured second state x_vel + n_vel (x2 = dx/dt + 5.69 x, not the velocity)", float(x0[1]), (("y", 1),)),
         Var("x_pos", "Real", "output", "continuous", "m", "True position", float(x0[0]), (("x", 0),)),
-        Var("x_vel", "Real", "output", "continuous", "m/s", "True second state (5.69 x_pos at rest)", float(x0[1]), (("x", 1),)),
+        Var("x_vel", "Real", "output", "continuous", "m/s", "True second state x2 = dx/dt + 5.69 x (m/s; 5.69 x_pos at rest; the suffix _vel is historical: x2 is not the velocity)", float(x0[1]), (("x", 1),)),
         *_model_parameters(spec, "Plant matrix"),
         _par("x0_pos", "m", "Initial position", float(x0[0]), ("x0", 0)),
-        _par("x0_vel", "m/s", "Initial second state", float(x0[1]), ("x0", 1)),
+        _par("x0_vel", "m/s", "Initial second state x2 (5.69 x0_pos for a stage at rest at x0_pos)", float(x0[1]), ("x0", 1)),
     ]
     labels = dict({key: key for key in PLANT_KEYS}, A="a11, a12, a21, a22", B="b1, b2",
                   x0="x0_pos, x0_vel")
