@@ -25,13 +25,15 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from fmu_src.maglev_core.parameters import MAGLEV_SPEC
+
 from .fmu import Fmu
 
 __all__ = ["Design", "read_design", "loops", "margins", "closed_loop_stable", "encirclements",
-           "nyquist_curve",
-           "sensitivities"]
+           "nyquist_curve", "nyquist_contour", "sensitivities"]
 
-C_INT = np.array([[1.0, 0.0]])
+#: The integrated output C' = [1, 0] of the scalar maglev controller: the core's.
+C_INT = np.asarray(MAGLEV_SPEC.Cp, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -146,6 +148,39 @@ def nyquist_curve(L, f_min=0.1, n=4000):
     f = np.logspace(np.log10(f_min), np.log10(f_max), n)
     resp = L(np.exp(2j * np.pi * f * L.dt) if L.isdtime() else 2j * np.pi * f)
     return f, np.asarray(resp).reshape(-1)
+
+
+def nyquist_contour(L, f_min=1e-4, n=3000, indent=None):
+    """The image under ``L`` of the whole Nyquist contour, as a closed curve in its direction.
+
+    The contour: the negative frequencies from Nyquist's frequency (or 1 MHz)
+    up to ``-f_min``, the small half circle around the integrator's pole (``s =
+    0`` or ``z = 1``, passed on its unstable side, so that the pole counts as
+    stable, as in :func:`encirclements`), and the positive frequencies from
+    ``f_min`` up. (The rest of the continuous contour, the half circle at
+    infinity, maps to ``L = 0``; the discrete one is the unit circle, closed.)
+
+    Returns ``{"f_hz": signed frequency (NaN on the half circle), "L": complex,
+    "part": -1, 0 or +1}``, arrays in the order of the contour.
+    """
+    f_max = 0.5 / L.dt if L.isdtime() else 1e6
+    f = np.logspace(np.log10(f_min), np.log10(f_max), n)
+    w = 2 * np.pi * f
+    if L.isdtime():
+        rho = w[0] * L.dt if indent is None else indent
+        theta = np.linspace(-np.pi / 2, np.pi / 2, n // 4)
+        pos = np.exp(1j * w * L.dt)
+        around = 1.0 + rho * np.exp(1j * theta)
+    else:
+        rho = w[0] if indent is None else indent
+        theta = np.linspace(-np.pi / 2, np.pi / 2, n // 4)
+        pos = 1j * w
+        around = rho * np.exp(1j * theta)
+    points = np.concatenate([np.conj(pos[::-1]), around, pos])
+    values = np.asarray(L(points)).reshape(-1)
+    return {"f_hz": np.concatenate([-f[::-1], np.full(len(around), np.nan), f]),
+            "L": values,
+            "part": np.concatenate([-np.ones(n, int), np.zeros(len(around), int), np.ones(n, int)])}
 
 
 def sensitivities(d, f):

@@ -5,135 +5,251 @@ h = Ts = 200 us); the loop analysis (Fig. 5, Fig. 6) uses python-control on the
 model and gains read back from the controller FMU. Each experiment writes
 ``<name>.csv`` and ``<name>.png`` into the output folder; ``summary.json`` holds
 the numbers and ``report.md`` sets each claim of the paper beside ours.
+
+Each experiment is one :class:`~harness.experiments.Experiment` below: its
+scenarios and figure (the run function just above it), its claims with the
+paper's values and how our value and the verdict are computed. Adding an
+experiment is adding one such object with :func:`experiment`; the runs it
+compares are rows of the one table :data:`RUNS`.
 """
 
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .analysis import (closed_loop_stable, loops, margins, nyquist_curve, read_design,
+from fmu_src.maglev_core.parameters import CONTROLLER_DEFAULTS, MAGLEV_SPEC
+
+from .analysis import (closed_loop_stable, loops, margins, nyquist_contour, read_design,
                        sensitivities)
+from .experiments import Claim, Context, Experiment
 from .files import write_columns, write_json
 from .metrics import load_metrics, step_metrics
-from .plots import plt
-from .scenario import Scenario, fmu_paths, simulate
+from .plots import draw_loads, eng, plot_responses, plt, save_figure, time_scale, wrap_title
+from .report import fmt_ms, inf_if_missing
+from .scenario import MODES, fmu_paths
 
-__all__ = ["run_paper", "EXPERIMENTS"]
+__all__ = ["run_paper", "EXPERIMENTS", "RUNS", "Run", "context", "experiment"]
+
+#: The paper's plant (eq. 22), from the control core: A, B and the tracked output C' = [1, 0].
+A, B, CP = MAGLEV_SPEC.A, MAGLEV_SPEC.B, MAGLEV_SPEC.Cp
+MODEL = {"a21": float(A[1, 0]), "b2": float(B[1, 0])}
+#: At rest (x1' = a11 x1 + a12 x2 = 0) the second state is this multiple of the position: 5.69.
+REST_RATIO = -float(A[0, 0]) / float(A[0, 1])
+Q_INT = CONTROLLER_DEFAULTS["q_int"]              # the main design, 1e12
+Q_TRACK = CONTROLLER_DEFAULTS["q_int_track"]      # mode 2's tracking design, 1e8
 
 NOISE_SIGMA = 2.5e-9          # white position noise: about 18 nm peak-to-peak
 LOAD = 0.2                    # N, load step of the load experiments
-MODEL = {"a21": 5477.53, "b2": 3.19}
+STEP = 1e-3                   # m, the setpoint step of Figs. 2 and 4
 
 
-# -- helpers -----------------------------------------------------------------
-
-def _sim(ctx, mode="multiscale", q_int=1e12, amplitude=1e-3, duration=1.0, **kw):
-    return simulate(Scenario(mode=mode, q_int=q_int, amplitude=amplitude, duration=duration,
-                             flavour=ctx["flavour"], **kw), ctx["fmus"])
-
-
-def _finish(fig, path):
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+def rest(x_pos):
+    """Plant and model start values at rest at ``x_pos``."""
+    x_vel = REST_RATIO * x_pos
+    return {"plant": {"x0_pos": x_pos, "x0_vel": x_vel},
+            "controller": {"xm0_pos": x_pos, "xm0_vel": x_vel}}
 
 
-def _step(res, amplitude, y0=0.0, t_end=None):
-    t, x, u = res["time"], res["plant.x_pos"], res["plant.u"]
-    keep = t < t_end - 1e-12 if t_end is not None else slice(None)
-    return step_metrics(t[keep], x[keep], u[keep], y0=y0, target=amplitude)
+#: Holding 1 mm from rest there (the load and noise experiments).
+HOLD = rest(STEP)
 
 
-LQ_LABELS = {"lq_1e8": ("conventional", 1e8), "lq_1e12": ("conventional", 1e12),
-             "lq_1e14": ("conventional", 1e14), "multiscale": ("multiscale", 1e12)}
-STYLE = {"lq_1e8": "--", "lq_1e12": ":", "lq_1e14": "-.", "multiscale": "-",
-         "switching": (0, (5, 1, 1, 1)), "reset": (0, (1, 1))}
-NAME = {"lq_1e8": "conventional LQ, q_int = 1e8", "lq_1e12": "conventional LQ, q_int = 1e12",
-        "lq_1e14": "conventional LQ, q_int = 1e14", "multiscale": "multiscale, q_int = 1e12",
-        "switching": "gain switching 1e8 -> 1e12 (mode 2)",
-        "reset": "integral reset, q_int = 1e12 (mode 3)"}
-MODE_OF = {"switching": ("switching", 1e12), "reset": ("reset", 1e12)}
-RUNS = {**LQ_LABELS, **MODE_OF}          # label -> (mode, q_int)
+# -- the runs the experiments compare: one table of modes, weights, legends, styles ----------
+
+@dataclass(frozen=True)
+class Run:
+    """A controller setting compared in the figures: its mode, q_int, legend and line style."""
+
+    mode: str
+    q_int: float
+    name: str
+    color: str
+    ls: object
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {sorted(MODES)}, got {self.mode!r}")
+
+    @property
+    def legend(self):
+        return f"{self.name} (mode {MODES[self.mode]})"
+
+    @property
+    def style(self):
+        return {"color": self.color, "ls": self.ls}
 
 
-# -- experiments ---------------------------------------------------------------
+RUNS = {
+    "lq_1e8": Run("conventional", 1e8, "conventional LQ, q_int = 1e8", "C0", "--"),
+    "lq_1e14": Run("conventional", 1e14, "conventional LQ, q_int = 1e14", "C1", "-."),
+    "lq_1e12": Run("conventional", Q_INT, f"conventional LQ, q_int = {Q_INT:.0e}".replace("e+", "e"),
+                   "C2", ":"),
+    "multiscale": Run("multiscale", Q_INT, f"multiscale, q_int = {Q_INT:.0e}".replace("e+", "e"),
+                      "C3", "-"),
+    "switching": Run("switching", Q_INT, f"gain switching {Q_TRACK:.0e} -> {Q_INT:.0e}"
+                     .replace("e+", "e"), "C4", (0, (5, 1, 1, 1))),
+    "reset": Run("reset", Q_INT, f"integral reset, q_int = {Q_INT:.0e}".replace("e+", "e"),
+                 "C5", (0, (1, 1))),
+}
 
-def fig2(ctx, labels=("lq_1e8", "lq_1e14", "lq_1e12", "multiscale"), name="fig2", title=None):
-    """1-mm steps: conventional LQ with three integral weights against multiscale."""
-    runs = {}
-    for label in labels:
-        mode, q = RUNS[label]
-        runs[label] = _sim(ctx, mode, q, duration=1.0)
-    t = runs[labels[0]]["time"]
-    cols = {"time_s": t}
+
+# -- the experiments ---------------------------------------------------------------------
+
+EXPERIMENTS = {}
+
+
+def experiment(**fields):
+    """Add the :class:`Experiment` made of ``fields`` to :data:`EXPERIMENTS` (in this order)."""
+    exp = Experiment(**fields)
+    if exp.name in EXPERIMENTS:
+        raise ValueError(f"experiment {exp.name!r} defined twice")
+    EXPERIMENTS[exp.name] = exp
+    return exp
+
+
+def sim(ctx, run="multiscale", amplitude=STEP, duration=1.0, **kw):
+    """A co-simulation of the run ``run`` (a key of :data:`RUNS`)."""
+    r = RUNS[run]
+    return ctx.sim(mode=r.mode, q_int=r.q_int, amplitude=amplitude, duration=duration, **kw)
+
+
+def _step(res, amplitude, y0=0.0):
+    return step_metrics(res["time"], res["loop.y"], res["loop.u"], y0=y0, target=amplitude)
+
+
+def _tms(ctx_t):
+    """Time axis factor and label of a run's time column."""
+    f, unit = time_scale(float(ctx_t[-1]))
+    return f, f"time ({unit})"
+
+
+def _step_figure(ctx, labels, name, title, xlim=None):
+    """1-mm steps of the runs ``labels``: the figure and CSV ``name``; step metrics by label."""
+    runs = {label: sim(ctx, label, duration=1.0) for label in labels}
+    first = runs[labels[0]]
+    cols = {"time_s": first["time"], "r_m": first["loop.r"], "d_N": first["plant.d"]}
     for label, res in runs.items():
-        cols[f"{label}.x_pos_m"] = res["plant.x_pos"]
-        cols[f"{label}.u_N"] = res["plant.u"]
-    write_columns(ctx["out"] / f"{name}.csv", cols)
-    fig, (ax, axu) = plt.subplots(2, 1, figsize=(8, 7), sharex=True,
-                                  gridspec_kw={"height_ratios": [3, 1.4]})
-    for label, res in runs.items():
-        ax.plot(t * 1e3, res["plant.x_pos"] * 1e3, linestyle=STYLE[label], lw=1.5, label=NAME[label])
-        axu.plot(t * 1e3, res["plant.u"], linestyle=STYLE[label], lw=1.2, label=NAME[label])
-    ax.axhline(1.0, color="0.6", lw=0.8)
-    ax.set_ylabel("position x (mm)")
-    ax.set_title(title or "Fig. 2: 1-mm step responses, multiscale vs conventional optimal PI")
-    ax.legend(fontsize=8, loc="lower right")
-    ax.set_xlim(0, 300)
-    axu.set_ylabel("force u (N)")
-    axu.set_xlabel("time (ms)")
-    axu.set_ylim(-12, 20)
-    for a in (ax, axu):
-        a.grid(True, alpha=0.3)
-    _finish(fig, ctx["out"] / f"{name}.png")
-    return {label: _step(res, 1e-3) for label, res in runs.items()}
+        cols[f"{label}.x_pos_m"] = res["loop.y"]
+        cols[f"{label}.u_N"] = res["loop.u"]
+    write_columns(ctx.out / f"{name}.csv", cols)
+    plot_responses(ctx.out / f"{name}.png", [(RUNS[k].legend, runs[k]) for k in labels], STEP,
+                   title, styles=[RUNS[k].style for k in labels], xlim=xlim)
+    return {label: _step(res, STEP) for label, res in runs.items()}
 
 
-def fig3(ctx):
-    """Multiscale steps of +-1 mm and +-100 nm, normalized; noise-free and with 18 nm p-p noise."""
-    amps = {"+1mm": 1e-3, "-1mm": -1e-3, "+100nm": 100e-9, "-100nm": -100e-9}
-    clean = {k: _sim(ctx, amplitude=a, duration=0.2) for k, a in amps.items()}
-    noisy = {k: _sim(ctx, amplitude=a, duration=0.2, noise_pos=NOISE_SIGMA, seed=3)
+# Fig. 2 ----------------------------------------------------------------------------------
+
+def _fig2(ctx):
+    return _step_figure(
+        ctx, ("lq_1e8", "lq_1e14", "lq_1e12", "multiscale"), "fig2",
+        "Fig. 2: 1-mm setpoint step at t = 0 from rest at 0 (noise-free, plant = model): "
+        "conventional optimal PI (mode 0) with q_int = 1e8, 1e12, 1e14 against multiscale "
+        "(mode 1, q_int = 1e12); 1e8 is sluggish, 1e14 overshoots, multiscale is fast with "
+        "little overshoot and no steady-state error")
+
+
+def _fig2_sluggish(f):
+    settle = {k: inf_if_missing(v["settling_time_s"]) for k, v in f.items()}
+    return (f"settling {fmt_ms(f['lq_1e8']['settling_time_s'])}, rise "
+            f"{f['lq_1e8']['rise_time_s'] * 1e3:.1f} ms",
+            "reproduced" if settle["lq_1e8"] == max(settle.values()) else "not reproduced")
+
+
+def _fig2_overshoot(f):
+    over = {k: v["overshoot_pct"] for k, v in f.items()}
+    return (f"{over['lq_1e14']:.1f} % (1e12: {over['lq_1e12']:.1f} %, 1e8: {over['lq_1e8']:.1f} %)",
+            "reproduced" if over["lq_1e14"] == max(over.values()) else "not reproduced")
+
+
+def _fig2_multiscale(f):
+    settle = {k: inf_if_missing(v["settling_time_s"]) for k, v in f.items()}
+    ms = f["multiscale"]
+    ok = (ms["overshoot_pct"] < 5 and settle["multiscale"] < min(settle["lq_1e8"], settle["lq_1e14"])
+          and abs(ms["steady_state_error_m"]) < 1e-9)
+    return (f"overshoot {ms['overshoot_pct']:.2f} %, rise {ms['rise_time_s'] * 1e3:.1f} ms, "
+            f"settling {fmt_ms(ms['settling_time_s'])}, error {ms['steady_state_error_m']:.1e} m",
+            "reproduced" if ok else "not reproduced")
+
+
+experiment(
+    name="fig2", title="1-mm steps: conventional LQ with three integral weights against multiscale",
+    run=_fig2, figures=(("fig2", "Fig. 2: 1-mm steps, conventional optimal PI against multiscale"),),
+    claims=(
+        Claim("Fig. 2", "q_int = 1e8 is sluggish", "slowest response", _fig2_sluggish),
+        Claim("Fig. 2", "q_int = 1e14 overshoots heavily", "largest overshoot", _fig2_overshoot),
+        Claim("Fig. 2", "multiscale (q_int = 1e12): fast rise and settling, little overshoot, "
+              "zero steady-state error", "qualitative", _fig2_multiscale),
+    ))
+
+
+# Fig. 3 ----------------------------------------------------------------------------------
+
+FIG3_STEPS = {"+1mm": 1e-3, "-1mm": -1e-3, "+100nm": 100e-9, "-100nm": -100e-9}
+
+
+def _fig3(ctx):
+    amps = FIG3_STEPS
+    clean = {k: sim(ctx, amplitude=a, duration=0.2) for k, a in amps.items()}
+    noisy = {k: sim(ctx, amplitude=a, duration=0.2, noise_pos=NOISE_SIGMA, seed=3)
              for k, a in amps.items()}
     t = clean["+1mm"]["time"]
-    ref = clean["+1mm"]["plant.x_pos"] / 1e-3
-    diff = max(float(np.max(np.abs(clean[k]["plant.x_pos"] / a - ref))) for k, a in amps.items())
-    noisy_rms = {k: float(np.sqrt(np.mean((noisy[k]["plant.x_pos"] / a - ref) ** 2)))
+    ref = clean["+1mm"]["loop.y"] / 1e-3
+    diff = max(float(np.max(np.abs(clean[k]["loop.y"] / a - ref))) for k, a in amps.items())
+    noisy_rms = {k: float(np.sqrt(np.mean((noisy[k]["loop.y"] / a - ref) ** 2)))
                  for k, a in amps.items()}
     cols = {"time_s": t}
     for k, a in amps.items():
-        cols[f"{k}.normalized"] = clean[k]["plant.x_pos"] / a
-        cols[f"{k}.normalized_with_noise"] = noisy[k]["plant.x_pos"] / a
-    write_columns(ctx["out"] / "fig3.csv", cols)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharey=True)
-    for ax, runs, sub in ((axes[0], clean, "noise-free"),
-                          (axes[1], noisy, "with 18 nm p-p position noise")):
+        cols[f"{k}.normalized"] = clean[k]["loop.y"] / a
+        cols[f"{k}.normalized_with_noise"] = noisy[k]["loop.y"] / a
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), sharey=True)
+    pp = np.ptp(noisy["+100nm"]["plant.n_pos"])
+    for ax, runs, sub in ((axes[0], clean, f"noise-free: largest difference {diff:.0e}"),
+                          (axes[1], noisy, f"with {eng(pp, 'm')} p-p white position noise "
+                                           f"(sigma {eng(NOISE_SIGMA, 'm')})")):
         for (k, a), ls in zip(amps.items(), ("-", "--", "-.", ":")):
-            ax.plot(t * 1e3, runs[k]["plant.x_pos"] / a, ls, lw=1.3, label=f"{k} step")
-        ax.set_title(f"Fig. 3: normalized multiscale step responses ({sub})", fontsize=10)
+            ax.plot(t * 1e3, runs[k]["loop.y"] / a, ls, lw=1.3, label=f"{k} step")
+        ax.set_title(sub, fontsize=9)
         ax.set_xlabel("time (ms)")
         ax.grid(True, alpha=0.3)
         ax.set_xlim(0, 100)
-    axes[0].set_ylabel("x / step size (-)")
+    axes[0].set_ylabel("position / step size (-)")
     axes[0].legend(fontsize=8, loc="lower right")
-    _finish(fig, ctx["out"] / "fig3.png")
+    fig.suptitle("Fig. 3: multiscale steps of +-1 mm and +-100 nm from rest at 0, each divided by "
+                 "its size: the loop is linear, the curves coincide but for the noise", fontsize=10)
+    ctx.save(fig, "fig3", cols)
     return {"max_normalized_difference": diff, "noisy_rms_normalized_difference": noisy_rms,
             "metrics": {k: _step(clean[k], a) for k, a in amps.items()}}
 
 
+def _fig3_claim(f):
+    worst = max(f["noisy_rms_normalized_difference"].values())
+    return (f"max difference {f['max_normalized_difference']:.1e} without noise (the loop is "
+            f"linear); RMS difference {worst:.3f} with 18 nm p-p noise (100-nm steps)", "reproduced")
+
+
+experiment(
+    name="fig3",
+    title="Multiscale steps of +-1 mm and +-100 nm, normalized; noise-free and with 18 nm p-p noise",
+    run=_fig3, figures=(("fig3", "Fig. 3: normalized steps of +-1 mm and +-100 nm"),),
+    claims=(Claim("Fig. 3", "1-mm and 100-nm steps (+ and -), normalized, nearly identical "
+                  "except for the noise level", "nearly identical", _fig3_claim),))
+
+
+# Fig. 4 ----------------------------------------------------------------------------------
+
 #: Fig. 4's start: the stage levitated at rest at 0.5 mm (an equilibrium: the
-#: second state is 5.69 x the position there), the controller taking over with a
-#: 1-mm setpoint and a model initialized 20 % off that state.
-FIG4_X0 = (0.5e-3, 5.69 * 0.5e-3)
+#: second state is REST_RATIO = 5.69 x the position there), the controller taking
+#: over with a 1-mm setpoint and a model initialized 20 % off that state.
+FIG4_X0 = (0.5e-3, REST_RATIO * 0.5e-3)
+FIG4_CASES = {"nominal": 1.0, "+20%": 1.2, "-20%": 0.8}
 
 
-def fig4(ctx):
-    """Initial model/plant mismatch of +-20 %: model and plant states, convergence time."""
-    runs = {}
-    for label, factor in (("nominal", 1.0), ("+20%", 1.2), ("-20%", 0.8)):
-        runs[label] = _sim(ctx, duration=0.2,
-                           plant={"x0_pos": FIG4_X0[0], "x0_vel": FIG4_X0[1]},
-                           controller={"xm0_pos": factor * FIG4_X0[0], "xm0_vel": factor * FIG4_X0[1]})
+def _fig4(ctx):
+    runs = {label: sim(ctx, duration=0.2, plant={"x0_pos": FIG4_X0[0], "x0_vel": FIG4_X0[1]},
+                       controller={"xm0_pos": factor * FIG4_X0[0], "xm0_vel": factor * FIG4_X0[1]})
+            for label, factor in FIG4_CASES.items()}
     t = runs["nominal"]["time"]
     cols = {"time_s": t}
     conv, metrics = {}, {}
@@ -146,259 +262,557 @@ def fig4(ctx):
             tol = 0.02 * gap[0]
             outside = np.flatnonzero(gap > tol)
             conv[label] = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < len(t) else 0.0
-        metrics[label] = _step(res, 1e-3, y0=FIG4_X0[0])
-    write_columns(ctx["out"] / "fig4.csv", cols)
+        metrics[label] = _step(res, STEP, y0=FIG4_X0[0])
     fig, axes = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
     colors = {"nominal": "0.3", "+20%": "tab:blue", "-20%": "tab:orange"}
     for label, res in runs.items():
         ls_plant = {"nominal": ":", "+20%": "--", "-20%": "-."}[label]
-        for ax, state, scale in ((axes[0], "pos", 1e3), (axes[1], "vel", 1e3)):
+        for ax, state in ((axes[0], "pos"), (axes[1], "vel")):
             if label != "nominal":
-                ax.plot(t * 1e3, res[f"controller.xm_{state}"] * scale, "-", color=colors[label],
+                ax.plot(t * 1e3, res[f"controller.xm_{state}"] * 1e3, "-", color=colors[label],
                         lw=1.2, label=f"model, {label} initial mismatch")
-            ax.plot(t * 1e3, res[f"plant.x_{state}"] * scale, ls_plant, color=colors[label], lw=1.5,
+            ax.plot(t * 1e3, res[f"plant.x_{state}"] * 1e3, ls_plant, color=colors[label], lw=1.5,
                     label=f"plant, {label}" if label != "nominal" else "plant, no mismatch")
+    for label, tc in conv.items():
+        axes[0].axvline(tc * 1e3, color=colors[label], lw=0.8, alpha=0.6)
+    axes[0].annotate(f"model within 2 % of the plant after {max(conv.values()) * 1e3:.0f} ms",
+                     (max(conv.values()) * 1e3, 0.45), xytext=(4, 0), textcoords="offset points",
+                     fontsize=8)
     axes[0].set_ylabel("position (mm)")
     axes[1].set_ylabel("second state (mm/s)")
     axes[1].set_xlabel("time (ms)")
-    axes[0].set_title("Fig. 4: model states (solid) and plant states with +-20 % initial mismatch\n"
-                      "(a) position, (b) second state; plant starts at rest at 0.5 mm, setpoint 1 mm",
-                      fontsize=10)
+    axes[0].set_title(wrap_title(
+        "Fig. 4: model states (solid) and plant states of the multiscale loop with +-20 % initial "
+        f"model mismatch; the plant starts at rest at 0.5 mm (second state {REST_RATIO:g} x "
+        "position), setpoint 1 mm, noise-free. (a) position, (b) second state", 90), fontsize=10)
     axes[0].legend(fontsize=8, loc="lower right")
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.set_xlim(0, 100)
-    _finish(fig, ctx["out"] / "fig4.png")
+    ctx.save(fig, "fig4", cols)
     return {"convergence_time_s": max(conv.values()), "convergence_time_by_case_s": conv,
             "metrics": metrics, "plant_x0": list(FIG4_X0)}
 
 
-def fig5(ctx):
-    """Nyquist at the plant input: continuous, sampled (ZOH), sampled with one sample of delay."""
-    L = loops(ctx["design"])
+def _fig4_responses(f):
+    m = f["metrics"]
+    stable = all(v["settling_time_s"] is not None and math.isfinite(v["settling_time_s"])
+                 for v in m.values())
+    nominal = m["nominal"]
+    worst_settle = max(v["settling_time_s"] for v in m.values()) if stable else math.inf
+    worst_rise = max(v["rise_time_s"] for v in m.values())
+    same_rise = worst_rise < 1.3 * nominal["rise_time_s"]
+    same_settle = worst_settle < 1.3 * nominal["settling_time_s"]
+    if not stable:
+        verdict = "not reproduced"
+    elif same_rise and same_settle:
+        verdict = "reproduced"
+    else:
+        verdict = (f"partly: stable, moderate overshoot, rise within {worst_rise / nominal['rise_time_s']:.2f}x, "
+                   f"but settling up to {worst_settle / nominal['settling_time_s']:.1f}x the nominal "
+                   "(the model, not the plant, is off, and the integral must absorb it)")
+    return ("overshoot " + ", ".join(f"{k} {v['overshoot_pct']:.1f} %" for k, v in m.items())
+            + "; rise " + ", ".join(f"{k} {v['rise_time_s'] * 1e3:.1f} ms" for k, v in m.items())
+            + "; settling " + ", ".join(f"{k} {fmt_ms(v['settling_time_s'])}" for k, v in m.items()),
+            verdict)
+
+
+def _fig4_convergence(f):
+    return (f"{f['convergence_time_s'] * 1e3:.1f} ms to within 2 % of the initial mismatch",
+            "reproduced" if f["convergence_time_s"] < 0.2 else "not reproduced")
+
+
+experiment(
+    name="fig4", title="Initial model/plant mismatch of +-20 %: model and plant states, convergence time",
+    run=_fig4, figures=(("fig4", "Fig. 4: initial model/plant mismatch of +-20 %"),),
+    claims=(
+        Claim("Fig. 4", "+-20 % initial model mismatch: stable, moderately more overshoot, "
+              "about the same rise and settling", "qualitative", _fig4_responses),
+        Claim("Fig. 4", "model states converge to the plant states", "about the settling time",
+              _fig4_convergence),
+    ))
+
+
+# Fig. 5 ----------------------------------------------------------------------------------
+
+#: Fig. 5 draws |L| beyond this radius on the circle of this radius (the arc at infinity).
+NYQUIST_RADIUS = 5.0
+
+
+def _gm_text(m):
+    text = f"GM {m['gain_margin_lower_db']:.1f} dB (gain may be reduced by {m['gain_margin_lower_db']:.1f} dB"
+    if np.isfinite(m["gain_margin_upper_db"]):
+        text += f" or raised by {m['gain_margin_upper_db']:.1f} dB"
+    return text + f"), PM {m['phase_margin_deg']:.1f} deg"
+
+
+def _arrow(ax, z, i, color, step=3):
+    """An arrow on the curve ``z`` at index ``i``, in the direction of the contour."""
+    a, b = z[max(i - step, 0)], z[min(i + step, len(z) - 1)]
+    ax.annotate("", xy=(b.real, b.imag), xytext=(a.real, a.imag),
+                arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.2, "mutation_scale": 14})
+
+
+def _fig5(ctx):
+    L = loops(ctx.design)
     out, cols = {}, {}
-    fig, ax = plt.subplots(figsize=(7.5, 7))
-    for (label, sysl), ls in zip(L.items(), ("-", "--", "-.")):
+    R = NYQUIST_RADIUS
+    fig, ax = plt.subplots(figsize=(8, 8.6))
+    for (label, sysl), (ls, color) in zip(L.items(), (("-", "C0"), ("--", "C1"), ("-.", "C2"))):
         out[label] = margins(sysl)
-        f, resp = nyquist_curve(sysl)
-        cols[f"{label}.f_hz"], cols[f"{label}.re"], cols[f"{label}.im"] = f, resp.real, resp.imag
-        line, = ax.plot(resp.real, resp.imag, ls, lw=1.4,
-                        label=f"{label}: GM -{out[label]['gain_margin_lower_db']:.1f} dB"
-                        + (f" / +{out[label]['gain_margin_upper_db']:.1f} dB"
-                           if np.isfinite(out[label]['gain_margin_upper_db']) else "")
-                        + f", PM {out[label]['phase_margin_deg']:.1f} deg")
-        ax.plot(resp.real, -resp.imag, ls, lw=0.8, color=line.get_color(), alpha=0.5)
+        c = nyquist_contour(sysl)
+        z = c["L"]
+        mag = np.abs(z)
+        drawn = np.where(mag > R, z / np.maximum(mag, 1e-300) * R, z)
+        cols[f"{label}.f_hz"], cols[f"{label}.re"], cols[f"{label}.im"] = c["f_hz"], z.real, z.imag
+        inside = np.where(mag <= R, drawn, np.nan)
+        outside = np.where(mag > R, drawn, np.nan)
+        pos, neg = c["part"] > 0, c["part"] < 0
+        ax.plot(np.where(pos, inside, np.nan).real, np.where(pos, inside, np.nan).imag, ls,
+                color=color, lw=1.6, label=f"{label}: {_gm_text(out[label])}")
+        ax.plot(np.where(neg, inside, np.nan).real, np.where(neg, inside, np.nan).imag, ls,
+                color=color, lw=0.9, alpha=0.7)
+        ax.plot(outside.real, outside.imag, ":", color=color, lw=1.4, alpha=0.8)
+        # arrows in the contour's direction: on each frequency branch and on the arc at infinity
+        for part in (-1, 1):
+            idx = np.flatnonzero((c["part"] == part) & (mag <= R) & (mag > 0.3))
+            if idx.size:
+                _arrow(ax, drawn, int(idx[len(idx) // 2]), color)
+        arc = np.flatnonzero(c["part"] == 0)
+        _arrow(ax, drawn, int(arc[len(arc) // 2]), color)
     theta = np.linspace(0, 2 * np.pi, 400)
-    ax.plot(np.cos(theta), np.sin(theta), color="0.7", lw=0.8)
+    ax.plot(np.cos(theta), np.sin(theta), color="0.75", lw=0.8)
+    ax.plot(R * np.cos(theta), R * np.sin(theta), color="0.85", lw=0.8, ls="--")
     ax.plot([-1], [0], "r+", ms=14, mew=2)
-    g = 10 ** (out["continuous"]["gain_margin_lower_db"] / 20)
+    gm = out["continuous"]["gain_margin_lower_db"]
+    g = 10 ** (gm / 20)
     ax.plot([-g], [0], "kx", ms=8)
-    ax.annotate(f"-{g:.2f}: gain may drop {out['continuous']['gain_margin_lower_db']:.1f} dB",
-                (-g, 0), textcoords="offset points", xytext=(5, 8), fontsize=8)
-    ax.set_xlim(-4.5, 1.5)
-    ax.set_ylim(-3, 3)
+    ax.annotate(f"L = -{g:.2f}: stable while the loop gain is\nreduced by less than {gm:.1f} dB "
+                f"(to 1/{g:.2f})", (-g, 0), textcoords="offset points", xytext=(6, 10), fontsize=8)
+    ax.annotate(f"|L| > {R:g} drawn on this circle (dotted): the contour\nround the integrator's pole "
+                "closes through infinity", (-R / np.sqrt(2), R / np.sqrt(2)), textcoords="offset points",
+                xytext=(10, 12), fontsize=8, color="0.35")
+    lim = R * 1.08
+    ax.set_xlim(-lim, 2.0)
+    ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
     ax.set_xlabel("Re L")
     ax.set_ylabel("Im L")
-    ax.set_title("Fig. 5: Nyquist plot at the plant input (point A), multiscale loop\n"
-                 "one counter-clockwise encirclement of -1 (open loop has one unstable pole)",
-                 fontsize=10)
-    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title(wrap_title(
+        "Fig. 5: Nyquist plot of the multiscale loop broken at the plant input (point A), closed "
+        "contour: positive frequencies thick, negative thin, arrows in the contour's direction. One "
+        "counter-clockwise encirclement of -1 (+): the open loop has one unstable pole, the closed "
+        "loop is stable", 85), fontsize=10)
+    ax.legend(fontsize=7.5, loc="lower left")
     ax.grid(True, alpha=0.3)
-    _finish(fig, ctx["out"] / "fig5.png")
     n = max(len(v) for v in cols.values())
-    write_columns(ctx["out"] / "fig5.csv", {k: np.pad(v, (0, n - len(v)), constant_values=np.nan)
-                                   for k, v in cols.items()})
+    ctx.save(fig, "fig5", {k: np.pad(v, (0, n - len(v)), constant_values=np.nan)
+                           for k, v in cols.items()})
     return out
 
 
-def fig6(ctx):
-    """Eq. 20 and 21: input and output sensitivity magnitudes over frequency."""
+def _fig5_encirclements(f):
+    c, d, j = f["continuous"], f["sampled"], f["delayed"]
+    return (f"continuous {c['encirclements_ccw']}, sampled {d['encirclements_ccw']}, "
+            f"with one sample of delay {j['encirclements_ccw']}",
+            "reproduced" if c["encirclements_ccw"] == 1 and c["closed_loop_stable"] else "not reproduced")
+
+
+def _fig5_gain_margin(f):
+    c, d, j = f["continuous"], f["sampled"], f["delayed"]
+    return (f"{c['gain_margin_lower_db']:.2f} dB (gain reduction; no upper limit) continuous, "
+            f"{d['gain_margin_lower_db']:.2f} dB sampled, {j['gain_margin_lower_db']:.2f} dB / "
+            f"+{j['gain_margin_upper_db']:.1f} dB with one sample of delay",
+            "reproduced (continuous design)" if abs(c["gain_margin_lower_db"] - 11.2) < 0.05
+            else f"differs by {c['gain_margin_lower_db'] - 11.2:+.2f} dB")
+
+
+def _fig5_phase_margin(f):
+    c, d, j = f["continuous"], f["sampled"], f["delayed"]
+    return (f"{c['phase_margin_deg']:.1f} deg continuous, {d['phase_margin_deg']:.1f} deg "
+            f"sampled, {j['phase_margin_deg']:.1f} deg with one sample of delay",
+            "reproduced (continuous design)" if c["phase_margin_deg"] >= 62.95
+            else f"differs by {c['phase_margin_deg'] - 63:+.1f} deg")
+
+
+def _fig5_publish(f):
+    m = dict(f["continuous"])
+    m["encirclements"] = m["encirclements_ccw"]
+    return {"margins": m}
+
+
+experiment(
+    name="fig5",
+    title="Nyquist at the plant input: continuous, sampled (ZOH), sampled with one sample of delay",
+    run=_fig5, figures=(("fig5", "Fig. 5: Nyquist plot at point A, closed contour"),),
+    publish=_fig5_publish,
+    claims=(
+        Claim("Fig. 5", "one counter-clockwise encirclement of -1 (stable closed loop)", "1",
+              _fig5_encirclements),
+        Claim("Sec. IV-C", "gain margin at least 11.2 dB", ">= 11.2 dB", _fig5_gain_margin),
+        Claim("Sec. IV-C", "phase margin at least 63 deg", ">= 63 deg", _fig5_phase_margin),
+    ))
+
+
+# Fig. 6 ----------------------------------------------------------------------------------
+
+#: The paper's Fig. 6 claims: d -> position peaks near -80 dB at 20 Hz; above 1 kHz n ->
+#: position is below -60 dB and n -> velocity below -25 dB.
+FIG6_CLAIMS = {"Td_pos_peak": (20.0, -80.0), "Tn_pos_above": -60.0, "Tn_vel_above": -25.0,
+               "above_hz": 1000.0}
+
+
+def _fig6(ctx):
     f = np.logspace(-1, np.log10(2500), 3000)
-    s = sensitivities(ctx["design"], f)
+    s = sensitivities(ctx.design, f)
     db = {k: 20 * np.log10(np.abs(v)) for k, v in s.items()}
-    write_columns(ctx["out"] / "fig6.csv", {"f_hz": f, **{f"{k}_db": v for k, v in db.items()}})
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    a.semilogx(f, db["Td_pos"], "-", label="d -> position (dB re 1 m/N)")
-    a.semilogx(f, db["Td_vel"], "--", label="d -> second state (dB re 1 (m/s)/N)")
-    b.semilogx(f, db["Tn_pos"], "-", label="n_pos -> position")
-    b.semilogx(f, db["Tn_vel"], "--", label="n_vel -> second state")
-    for ax in (a, b):
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        ax.set_ylabel("magnitude (dB)")
-    a.set_title("Fig. 6: input sensitivity T_d (eq. 20, top) and output sensitivity T_n (eq. 21, bottom)",
-                fontsize=10)
-    b.axvline(1000, color="0.6", lw=0.8)
-    b.set_xlabel("frequency (Hz)")
-    _finish(fig, ctx["out"] / "fig6.png")
-    hi = f > 1000
+    hi = f > FIG6_CLAIMS["above_hz"]
     i = int(np.argmax(db["Td_pos"]))
     j = int(np.argmax(db["Td_vel"]))
-    return {"Td_pos_peak_db": float(db["Td_pos"][i]), "Td_pos_peak_hz": float(f[i]),
-            "Td_vel_peak_db": float(db["Td_vel"][j]), "Td_vel_peak_hz": float(f[j]),
-            "Tn_pos_max_db_above_1khz": float(db["Tn_pos"][hi].max()),
-            "Tn_vel_max_db_above_1khz": float(db["Tn_vel"][hi].max()),
-            "Tn_pos_peak_db": float(db["Tn_pos"].max()),
-            "Tn_pos_below_minus60db_from_hz": float(f[hi][np.argmax(db["Tn_pos"][hi] < -60)])}
+    result = {"Td_pos_peak_db": float(db["Td_pos"][i]), "Td_pos_peak_hz": float(f[i]),
+              "Td_vel_peak_db": float(db["Td_vel"][j]), "Td_vel_peak_hz": float(f[j]),
+              "Tn_pos_max_db_above_1khz": float(db["Tn_pos"][hi].max()),
+              "Tn_vel_max_db_above_1khz": float(db["Tn_vel"][hi].max()),
+              "Tn_pos_peak_db": float(db["Tn_pos"].max()),
+              "Tn_pos_below_minus60db_from_hz": float(f[hi][np.argmax(db["Tn_pos"][hi] < -60)])}
+    claim_pos = np.where(f >= FIG6_CLAIMS["above_hz"], FIG6_CLAIMS["Tn_pos_above"], np.nan)
+    claim_vel = np.where(f >= FIG6_CLAIMS["above_hz"], FIG6_CLAIMS["Tn_vel_above"], np.nan)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(8.5, 7.5), sharex=True)
+    a.semilogx(f, db["Td_pos"], "-", color="C0", label="d -> position (dB re 1 m/N)")
+    a.semilogx(f, db["Td_vel"], "--", color="C1", label="d -> second state (dB re 1 (m/s)/N)")
+    fp, dbp = FIG6_CLAIMS["Td_pos_peak"]
+    a.plot([fp], [dbp], "kx", ms=9, mew=1.5, label=f"paper: peak about {dbp:g} dB near {fp:g} Hz")
+    a.plot([result["Td_pos_peak_hz"]], [result["Td_pos_peak_db"]], "o", color="C0", ms=5,
+           label=f"ours: {result['Td_pos_peak_db']:.1f} dB at {result['Td_pos_peak_hz']:.1f} Hz")
+    b.semilogx(f, db["Tn_pos"], "-", color="C0", label="n_pos -> position")
+    b.semilogx(f, db["Tn_vel"], "--", color="C1", label="n_vel -> second state")
+    b.semilogx(f, claim_pos, "-", color="tab:red", lw=2.2, alpha=0.8,
+               label=f"paper: n -> position < {FIG6_CLAIMS['Tn_pos_above']:g} dB above 1 kHz")
+    b.semilogx(f, claim_vel, "--", color="tab:red", lw=2.2, alpha=0.8,
+               label=f"paper: n -> velocity < {FIG6_CLAIMS['Tn_vel_above']:g} dB above 1 kHz")
+    fc = result["Tn_pos_below_minus60db_from_hz"]
+    b.plot([fc], [-60], "o", color="C0", ms=5,
+           label=f"ours: n -> position {result['Tn_pos_max_db_above_1khz']:.1f} dB at 1 kHz, "
+                 f"below -60 dB from {fc:.0f} Hz")
+    for ax in (a, b):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7.5, loc="lower left" if ax is b else "upper left")
+        ax.set_ylabel("magnitude (dB)")
+    b.set_ylim(-80, 12)
+    a.set_title("Fig. 6: input sensitivity T_d (eq. 20, top) and output sensitivity T_n (eq. 21, "
+                "bottom) of the multiscale design, with the paper's claims (red, x)", fontsize=9.5)
+    b.axvline(FIG6_CLAIMS["above_hz"], color="0.6", lw=0.8)
+    b.set_xlabel("frequency (Hz)")
+    ctx.save(fig, "fig6", {"f_hz": f, **{f"{k}_db": v for k, v in db.items()},
+                           "claim_Tn_pos_db": claim_pos, "claim_Tn_vel_db": claim_vel})
+    return result
 
 
-HOLD = {"plant": {"x0_pos": 1e-3, "x0_vel": 5.69e-3},
-        "controller": {"xm0_pos": 1e-3, "xm0_vel": 5.69e-3}}
+def _fig6_input(f):
+    return (f"{f['Td_pos_peak_db']:.1f} dB at {f['Td_pos_peak_hz']:.1f} Hz (re 1 m/N)",
+            "reproduced" if abs(f["Td_pos_peak_db"] + 80) < 2 and 15 < f["Td_pos_peak_hz"] < 25
+            else "not reproduced")
 
 
-def load(ctx, labels=("multiscale", "lq_1e8", "lq_1e12"), name="load", title=None):
-    """A 0.2-N load step at 50 ms while holding 1 mm (from rest there)."""
-    runs = {}
-    for label in labels:
-        mode, q = RUNS[label]
-        runs[label] = _sim(ctx, mode, q, duration=1.0, loads=[(0.05, LOAD)],
-                           plant=HOLD["plant"], controller=HOLD["controller"])
-    t = runs[labels[0]]["time"]
-    out, cols = {}, {"time_s": t}
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for label, res in runs.items():
-        dev = res["plant.x_pos"] - 1e-3
-        cols[f"{label}.deviation_m"] = dev
-        out[label] = load_metrics(t, res["plant.x_pos"], 1e-3, 0.05)
-        ax.plot(t * 1e3, dev * 1e6, linestyle=STYLE[label], lw=1.5, label=NAME[label])
-    write_columns(ctx["out"] / f"{name}.csv", cols)
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel("x - r (µm)")
-    ax.set_title(title or f"Load step {LOAD:g} N at 50 ms while holding 1 mm: the tracking/load "
-                 "trade-off\n(multiscale and conventional 1e12 share their gains: the curves coincide)",
-                 fontsize=10)
-    ax.grid(True, alpha=0.3)
+def _fig6_position(f):
+    pos = f["Tn_pos_max_db_above_1khz"]
+    return (f"{pos:.1f} dB at 1 kHz, below -60 dB from {f['Tn_pos_below_minus60db_from_hz']:.0f} Hz",
+            "reproduced" if pos < -60 else
+            f"differs by {pos + 60:+.1f} dB at 1 kHz (read off the paper's plot; our eq. 21 "
+            "with the paper's gains crosses -60 dB a little above 1 kHz)")
+
+
+def _fig6_velocity(f):
+    vel = f["Tn_vel_max_db_above_1khz"]
+    return f"{vel:.1f} dB", "reproduced" if vel < -25 else f"differs by {vel + 25:+.1f} dB"
+
+
+experiment(
+    name="fig6", title="Eq. 20 and 21: input and output sensitivity magnitudes over frequency",
+    run=_fig6, figures=(("fig6", "Fig. 6: input and output sensitivities"),),
+    publish=lambda f: {"sensitivity": f},
+    claims=(
+        Claim("Fig. 6", "input sensitivity d -> position peaks near -80 dB around 20 Hz",
+              "about -80 dB, about 20 Hz", _fig6_input),
+        Claim("Fig. 6", "output sensitivity of position below -60 dB above 1 kHz", "< -60 dB",
+              _fig6_position),
+        Claim("Fig. 6", "output sensitivity of velocity below -25 dB above 1 kHz", "< -25 dB",
+              _fig6_velocity),
+    ))
+
+
+# Load step while holding -------------------------------------------------------------------
+
+def _deviation_figure(ctx, name, t, curves, d, title, ylabel, t_load, column="deviation_m"):
+    """Deviations in µm of the runs ``curves`` ({label: m}) over the load ``d`` (N) on its axis;
+    the CSV has ``<label>.<column>`` per run."""
+    fig, (ax, axd) = plt.subplots(2, 1, figsize=(8.5, 6.2), sharex=True,
+                                  gridspec_kw={"height_ratios": [3.2, 1]})
+    ft, tlabel = _tms(t)
+    for label, dev in curves.items():
+        ax.plot(t * ft, dev * 1e6, lw=1.5, label=RUNS[label].legend, **RUNS[label].style)
+    axd.plot(t * ft, d, color="tab:red", lw=1.2)
+    draw_loads((ax, axd), [(t_load, LOAD)], ft, label_ax=axd, unit="N")
+    ax.set_ylabel(ylabel)
+    ax.set_title(wrap_title(title, 95), fontsize=10)
     ax.legend(fontsize=8)
-    _finish(fig, ctx["out"] / f"{name}.png")
+    axd.set_ylabel("load d (N)", fontsize=9)
+    axd.set_xlabel(tlabel)
+    for a in (ax, axd):
+        a.grid(True, alpha=0.3)
+    ctx.save(fig, name, {"time_s": t, "d_N": d, **{f"{k}.{column}": v for k, v in curves.items()}})
+
+
+def _load(ctx, labels=("multiscale", "lq_1e8", "lq_1e12"), name="load", title=None):
+    runs = {label: sim(ctx, label, duration=1.0, loads=[(0.05, LOAD)], **HOLD) for label in labels}
+    t = runs[labels[0]]["time"]
+    out, curves = {}, {}
+    for label, res in runs.items():
+        curves[label] = res["loop.y"] - STEP
+        out[label] = load_metrics(t, res["loop.y"], STEP, 0.05)
+    _deviation_figure(
+        ctx, name, t, curves, runs[labels[0]]["plant.d"],
+        title or f"Load step {LOAD:g} N at 50 ms while holding 1 mm (from rest there, noise-free): "
+        "the tracking/load trade-off. Multiscale and conventional 1e12 share their gains, so "
+        "their curves coincide; the tracking-tuned 1e8 design recovers slowly",
+        "position deviation x - r (µm)", 0.05)
     return out
 
 
-def noise(ctx):
-    """Standstill at 1 mm with 18 nm p-p position measurement noise: positioning jitter."""
-    res = _sim(ctx, duration=1.0, noise_pos=NOISE_SIGMA, seed=11, **HOLD)
-    t, x, n = res["time"], res["plant.x_pos"] - 1e-3, res["plant.n_pos"]
-    write_columns(ctx["out"] / "noise.csv", {"time_s": t, "noise_m": n, "deviation_m": x})
+def _load_claim(f):
+    return ("; ".join(f"{k}: peak {v['peak_deviation_m'] * 1e6:.1f} um, IAE "
+                      f"{v['iae_m_s'] * 1e9:.0f} nm.s, recovery {fmt_ms(v['recovery_time_s'])}"
+                      for k, v in f.items()),
+            "reproduced" if (f["lq_1e8"]["iae_m_s"] > 10 * f["multiscale"]["iae_m_s"]
+                             and abs(f["multiscale"]["iae_m_s"] - f["lq_1e12"]["iae_m_s"])
+                             < 1e-3 * f["lq_1e12"]["iae_m_s"]) else "not reproduced")
+
+
+experiment(
+    name="load", title="A 0.2-N load step at 50 ms while holding 1 mm (from rest there)",
+    run=_load, figures=(("load", "Load step while holding 1 mm"),),
+    claims=(Claim("Sec. I-II", "gains tuned for tracking recover slowly from load changes; "
+                  "multiscale keeps the load rejection of the high integral gain", "qualitative",
+                  _load_claim),))
+
+
+# Jitter at standstill ----------------------------------------------------------------------
+
+def _noise(ctx):
+    res = sim(ctx, duration=1.0, noise_pos=NOISE_SIGMA, seed=11, **HOLD)
+    t, x, n = res["time"], res["loop.y"] - STEP, res["plant.n_pos"]
     jitter_rms, noise_rms = float(np.std(x)), float(np.std(n))
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    ax.plot(t * 1e3, n * 1e9, color="0.7", lw=0.6, label="measurement noise n_pos")
-    ax.plot(t * 1e3, x * 1e9, "tab:blue", lw=1.2, label="true position deviation x - r")
-    ax.set_xlabel("time (ms)")
+    fig, ax = plt.subplots(figsize=(8.5, 4.8))
+    ft, tlabel = _tms(t)
+    ax.plot(t * ft, n * 1e9, color="0.7", lw=0.6, label="measurement noise n_pos (fed back)")
+    ax.plot(t * ft, x * 1e9, "tab:blue", lw=1.2, label="true position deviation x - r")
+    ax.set_xlabel(tlabel)
     ax.set_ylabel("nm")
-    ax.set_title(f"Positioning jitter at standstill (Sec. I): noise {np.ptp(n) * 1e9:.1f} nm p-p, "
-                 f"jitter {np.ptp(x) * 1e9:.1f} nm p-p", fontsize=10)
+    ax.set_title(wrap_title(
+        f"Positioning jitter at standstill (Sec. I): multiscale holding 1 mm with white position "
+        f"noise (sigma {NOISE_SIGMA * 1e9:g} nm): noise {np.ptp(n) * 1e9:.1f} nm p-p, true "
+        f"position jitter {np.ptp(x) * 1e9:.1f} nm p-p, {jitter_rms * 1e9:.2f} nm RMS", 95),
+        fontsize=10)
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    _finish(fig, ctx["out"] / "noise.png")
+    ctx.save(fig, "noise", {"time_s": t, "noise_m": n, "deviation_m": x})
     return {"noise_pp_m": float(np.ptp(n)), "noise_rms_m": noise_rms,
             "jitter_pp_m": float(np.ptp(x)), "jitter_rms_m": jitter_rms,
             "attenuation_db": float(20 * np.log10(jitter_rms / noise_rms))}
 
 
-def alternatives(ctx):
-    """Modes 2 (gain switching) and 3 (integral reset) against modes 0 and 1."""
-    labels = ("lq_1e12", "multiscale", "switching", "reset")
-    steps = fig2(ctx, labels, name="alternatives_step",
-                 title="Sec. III remedies on the 1-mm step: modes 0, 1, 2 and 3")
-    loads = load(ctx, labels, name="alternatives_load",
-                 title=f"Sec. III remedies: load step {LOAD:g} N at 50 ms while holding 1 mm")
-    return {"step": steps, "load": loads, "load_after_step": load_after_step(ctx, labels)}
+def _noise_claim(f):
+    return (f"measurement noise {f['noise_pp_m'] * 1e9:.1f} nm p-p fed back gives "
+            f"{f['jitter_pp_m'] * 1e9:.1f} nm p-p, {f['jitter_rms_m'] * 1e9:.2f} nm RMS of true "
+            f"position ({f['attenuation_db']:.1f} dB)",
+            "consistent with Fig. 6: white sensor noise spreads over 2.5 kHz and the "
+            "loop passes only its part below about 50 Hz; the paper's 18 nm is measured "
+            "at the sensor, so it includes the sensor noise itself")
 
 
-def load_after_step(ctx, labels, t_load=0.02):
+experiment(
+    name="noise", title="Standstill at 1 mm with 18 nm p-p position measurement noise: positioning jitter",
+    run=_noise, figures=(("noise", "Jitter at standstill"),),
+    claims=(Claim("Sec. I", "positioning noise 18 nm peak-to-peak", "18 nm p-p (measured on the stage)",
+                  _noise_claim),))
+
+
+# Sec. III remedies: gain switching (mode 2) and integral reset (mode 3) -----------------------
+
+REMEDIES = ("lq_1e12", "multiscale", "switching", "reset")
+
+
+def _alternatives(ctx):
+    d = CONTROLLER_DEFAULTS
+    steps = _step_figure(
+        ctx, REMEDIES, "alternatives_step",
+        "Sec. III remedies on the 1-mm setpoint step (from rest at 0, noise-free): conventional "
+        f"(mode 0) and multiscale (mode 1) at q_int = 1e12, gain switching (mode 2: the "
+        f"q_int = {Q_TRACK:.0e} design for {d['switch_time'] * 1e3:g} ms, then a "
+        f"{d['ramp_time'] * 1e3:g}-ms ramp to 1e12) and integral reset (mode 3: the integral held "
+        f"at zero until |y - r| <= {d['reset_band']:g} x the step)".replace("e+", "e"),
+        xlim=(0.0, 0.3))
+    loads = _load(ctx, REMEDIES, name="alternatives_load",
+                  title=f"Sec. III remedies: load step {LOAD:g} N at 50 ms while holding 1 mm "
+                  "(from rest there, noise-free): all four modes have the same load rejection")
+    return {"step": steps, "load": loads, "load_after_step": _load_after_step(ctx, REMEDIES)}
+
+
+def _load_after_step(ctx, labels, t_load=0.02):
     """The load step 20 ms after the 1-mm setpoint step, while mode 2 is on its tracking gains."""
-    runs = {label: _sim(ctx, *RUNS[label], duration=0.3,
-                        loads=[(t_load, LOAD)]) for label in labels}
-    t = runs[labels[0]]["time"]
+    runs = {label: sim(ctx, label, duration=0.3, loads=[(t_load, LOAD)]) for label in labels}
     # the load's effect: the difference from the same run without the load
-    free = {label: _sim(ctx, *RUNS[label], duration=0.3) for label in labels}
-    out, cols = {}, {"time_s": t}
-    fig, ax = plt.subplots(figsize=(8, 5))
+    free = {label: sim(ctx, label, duration=0.3) for label in labels}
+    t = runs[labels[0]]["time"]
+    out, curves = {}, {}
     for label in labels:
-        effect = runs[label]["plant.x_pos"] - free[label]["plant.x_pos"]
-        cols[f"{label}.load_effect_m"] = effect
-        out[label] = load_metrics(t, 1e-3 + effect, 1e-3, t_load)
-        ax.plot(t * 1e3, effect * 1e6, linestyle=STYLE[label], lw=1.5, label=NAME[label])
-    write_columns(ctx["out"] / "alternatives_load_after_step.csv", cols)
-    ax.axvline(t_load * 1e3, color="tab:red", lw=0.8, alpha=0.5)
-    ax.set_xlabel("time (ms)")
-    ax.set_ylabel("effect of the load on the position (µm)")
-    ax.set_title(f"Sec. III remedies: load step {LOAD:g} N 20 ms after the 1-mm setpoint step\n"
-                 "(position with the load minus position without it)", fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    _finish(fig, ctx["out"] / "alternatives_load_after_step.png")
+        effect = runs[label]["loop.y"] - free[label]["loop.y"]
+        curves[label] = effect
+        out[label] = load_metrics(t, STEP + effect, STEP, t_load)
+    _deviation_figure(
+        ctx, "alternatives_load_after_step", t, curves, runs[labels[0]]["plant.d"],
+        f"Sec. III remedies: load step {LOAD:g} N 20 ms after the 1-mm setpoint step (noise-free), "
+        "while gain switching is still on its weak tracking gains: the position with the load "
+        "minus the position without it", "effect of the load on the position (µm)", t_load,
+        column="load_effect_m")
     return out
 
 
-def robustness(ctx):
-    """Plant a21 and b2 off by +-10 % from the controller's model: stability and step metrics."""
+def _alternatives_step(f):
+    st, ld = f["step"], f["load"]
+    return ("; ".join(f"{k}: overshoot {st[k]['overshoot_pct']:.1f} %, settling "
+                      f"{fmt_ms(st[k]['settling_time_s'])}, load IAE {ld[k]['iae_m_s'] * 1e9:.0f} nm.s"
+                      for k in st),
+            "both avoid most of the overshoot; reset matches multiscale here, switching "
+            "is slower (its tracking gains are the sluggish 1e8 design)")
+
+
+def _alternatives_after(f):
+    after = f.get("load_after_step")
+    if not after:
+        return None
+    return ("; ".join(f"{k}: peak {v['peak_deviation_m'] * 1e6:.1f} um, IAE "
+                      f"{v['iae_m_s'] * 1e9:.0f} nm.s" for k, v in after.items()),
+            "multiscale keeps the full load rejection during tracking; gain "
+            "switching is on its weak tracking gains then"
+            if after["switching"]["iae_m_s"] > 2 * after["multiscale"]["iae_m_s"]
+            else "no clear difference")
+
+
+experiment(
+    name="alternatives", title="Modes 2 (gain switching) and 3 (integral reset) against modes 0 and 1",
+    run=_alternatives,
+    figures=(("alternatives_step", "Sec. III remedies, 1-mm step"),
+             ("alternatives_load", "Sec. III remedies, load step while holding"),
+             ("alternatives_load_after_step", "Sec. III remedies, load step during the transient")),
+    claims=(
+        Claim("Sec. III", "gain switching (mode 2) and integral reset (mode 3) also avoid the "
+              "overshoot", "described, no numbers", _alternatives_step),
+        Claim("Sec. III", "a load during the transient (20 ms after the step): the "
+              "remedies against multiscale", "not in the paper", _alternatives_after),
+    ))
+
+
+# Robustness to the model's inaccuracy ---------------------------------------------------------
+
+ROBUSTNESS_FACTORS = (0.9, 1.0, 1.1)
+#: The linear time-invariant modes, whose sampled loop is analysed too.
+LTI_MODES = ("conventional", "multiscale")
+
+
+def _robustness(ctx):
     cases = {f"a21x{fa:g}_b2x{fb:g}": (fa, fb)
-             for fa in (0.9, 1.0, 1.1) for fb in (0.9, 1.0, 1.1) if (fa, fb) != (1.0, 1.0)}
+             for fa in ROBUSTNESS_FACTORS for fb in ROBUSTNESS_FACTORS if (fa, fb) != (1.0, 1.0)}
+    colors = dict(zip(ROBUSTNESS_FACTORS, ("tab:blue", "0.45", "tab:red")))
+    styles = dict(zip(ROBUSTNESS_FACTORS, ("--", "-", ":")))
     out, cols = {}, {}
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True, sharey=True)
-    modes = {"lq_1e12": ("conventional", 0), "multiscale": ("multiscale", 1),
-             "switching": ("switching", 2), "reset": ("reset", 3)}
-    d = ctx["design"]
-    for ax, (label, (mode, _)) in zip(axes.ravel(), modes.items()):
+    fig, axes = plt.subplots(2, 2, figsize=(11.5, 8.2), sharex=True, sharey=True)
+    d = ctx.design
+    for ax, label in zip(axes.ravel(), REMEDIES):
+        run = RUNS[label]
         out[label] = {}
         for case, (fa, fb) in cases.items():
             plant = {"a21": MODEL["a21"] * fa, "b2": MODEL["b2"] * fb}
-            res = _sim(ctx, mode, 1e12, duration=0.5, plant=plant)
-            x = res["plant.x_pos"]
-            settled = bool(np.all(np.isfinite(x)) and abs(x[-1] - 1e-3) < 1e-6)
-            entry = {"settled": settled, **_step(res, 1e-3)}
-            if mode in ("conventional", "multiscale"):
+            res = sim(ctx, label, duration=0.5, plant=plant)
+            x = res["loop.y"]
+            settled = bool(np.all(np.isfinite(x)) and abs(x[-1] - STEP) < 1e-6)
+            entry = {"settled": settled, **_step(res, STEP)}
+            if run.mode in LTI_MODES:
                 A_p = d.A.copy()
                 A_p[1, 0] *= fa
                 B_p = d.B * np.array([[1.0], [fb]])
                 entry["sampled_loop_stable"] = closed_loop_stable(loops(d, A_p, B_p)["sampled"])
             out[label][case] = entry
             cols[f"{label}.{case}.x_pos_m"] = x
-            ax.plot(res["time"] * 1e3, x * 1e3, lw=1.0, label=case)
-        ax.set_title(NAME[label], fontsize=9)
+            ax.plot(res["time"] * 1e3, x * 1e3, lw=1.0, color=colors[fa], ls=styles[fb],
+                    label=f"a21 x{fa:g}, b2 x{fb:g}")
+        nominal = sim(ctx, label, duration=0.5)
+        cols[f"{label}.nominal.x_pos_m"] = nominal["loop.y"]
+        ax.plot(nominal["time"] * 1e3, nominal["loop.y"] * 1e3, color="k", lw=2.4, alpha=0.85,
+                label="nominal: plant = model", zorder=5)
+        worst = max(e["overshoot_pct"] for e in out[label].values())
+        ax.set_title(f"{run.legend}: worst overshoot {worst:.1f} %", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.set_xlim(0, 200)
     for ax in axes[1]:
         ax.set_xlabel("time (ms)")
     for ax in axes[:, 0]:
         ax.set_ylabel("position (mm)")
-    axes[0, 0].legend(fontsize=6, loc="lower right")
-    fig.suptitle("Robustness: plant a21 and b2 off by +-10 % from the controller's model (1-mm step)")
-    _finish(fig, ctx["out"] / "robustness.png")
-    write_columns(ctx["out"] / "robustness.csv", {"time_s": res["time"], **cols})
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles[-1:] + handles[:-1], names[-1:] + names[:-1], loc="lower center", ncol=5,
+               fontsize=8, frameon=False, title="plant parameters relative to the controller's "
+               "model (a21 by colour, b2 by line style)", title_fontsize=8)
+    fig.suptitle("Robustness: 1-mm setpoint steps (noise-free) with the plant's a21 and b2 off by "
+                 "+-10 % from the controller's model, the four modes at q_int = 1e12", fontsize=11)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    ctx.save(fig, "robustness", {"time_s": res["time"], **cols})
     return out
 
 
-EXPERIMENTS = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6,
-               "load": load, "noise": noise, "alternatives": alternatives, "robustness": robustness}
+def _robustness_claim(r):
+    ok = all(e["settled"] for mode in r.values() for e in mode.values())
+    over = {k: max(e["overshoot_pct"] for e in v.values()) for k, v in r.items()}
+    return ("a21, b2 off by +-10 %: " + ("all stable and settled" if ok else "NOT all settled")
+            + "; worst overshoot " + ", ".join(f"{k} {v:.1f} %" for k, v in over.items()),
+            "reproduced" if ok else "not reproduced")
 
+
+experiment(
+    name="robustness",
+    title="Plant a21 and b2 off by +-10 % from the controller's model: stability and step metrics",
+    run=_robustness, figures=(("robustness", "Robustness to a model mismatch of +-10 %"),),
+    claims=(Claim("Sec. I, IV", "robust to the inaccuracy of the linearized model", "qualitative",
+                  _robustness_claim),))
+
+
+# -- running them ------------------------------------------------------------------------------
 
 def context(fmu_dir, out, flavour="python"):
     """What the experiments share: the FMU folder and flavour, the output folder, the design."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = fmu_paths(fmu_dir, flavour)
-    return {"fmus": fmu_dir, "flavour": flavour, "out": out,
-            "design": read_design(paths["controller"])}
+    return Context(fmus=fmu_dir, flavour=flavour, out=out, design=read_design(paths["controller"]))
 
 
-def run_paper(fmu_dir, out, only=None, progress=print, flavour="python"):
-    """Run the experiments (all, or the names in ``only``); write summary.json and report.md."""
+def run_paper(fmu_dir, out, only=None, progress=print, flavour="python", experiments=None):
+    """Run the experiments (all, or the names in ``only``); write summary.json and report.md.
+
+    ``experiments``: the name -> :class:`Experiment` table to run (default :data:`EXPERIMENTS`).
+    """
     from .report import write_report
 
+    experiments = EXPERIMENTS if experiments is None else experiments
     ctx = context(fmu_dir, out, flavour)
     summary = {}
-    for name, fn in EXPERIMENTS.items():
+    for name, exp in experiments.items():
         if only and name not in only:
             continue
-        progress(f"  {name}: {fn.__doc__.splitlines()[0]}")
-        summary[name] = fn(ctx)
-    if "fig5" in summary:
-        summary["margins"] = dict(summary["fig5"]["continuous"])
-        summary["margins"]["encirclements"] = summary["margins"]["encirclements_ccw"]
-    if "fig6" in summary:
-        summary["sensitivity"] = summary["fig6"]
-    write_json(ctx["out"] / "summary.json", summary)
-    write_report(ctx["out"], summary)
+        progress(f"  {name}: {exp.title}")
+        summary[name] = exp.run(ctx)
+    for name, exp in experiments.items():
+        if name in summary and exp.publish is not None:
+            summary.update(exp.publish(summary[name]))
+    write_json(ctx.out / "summary.json", summary)
+    write_report(ctx.out, summary, experiments)
     return summary

@@ -806,7 +806,7 @@ class Judge:
         self.slots = {}                  # slot -> Model snapshot | "unknown" | None (NULL)
         self.blobs = {}                  # blob -> Model snapshot | "unknown" | None (missing)
         self.sized = {}                  # slot -> fmi2SerializedFMUstateSize succeeded
-        self.last_instantiate = None
+        self.compared = 0                # returned values compared with a known value
 
     # ---- knowledge of values ----------------------------------------------------------------
     @property
@@ -1350,6 +1350,8 @@ class Judge:
                 if type_ == "Boolean" and value not in (0, 1):
                     out.append((WRONG_VALUE, f"{var.name} = {value} is not fmi2True/fmi2False"))
                     continue
+                if known is not None:
+                    self.compared += 1
                 if known is not None and not same(known, value):
                     out.append((WRONG_VALUE, f"{var.name} ({var.causality}) = {value!r}, "
                                 f"expected {known!r} (set, start or seen before, unchanged since)"))
@@ -2015,6 +2017,8 @@ def fmt_call(c):
     if args.pop("null", False):
         args = {"c": "NULL", **args}
     inner = ", ".join(f"{k}={v!r}" for k, v in args.items())
+    if len(inner) > 240:
+        inner = inner[:200] + f"... ({len(inner)} characters)"
     return f"fmi2{f}({inner})"
 
 
@@ -2028,13 +2032,14 @@ class Report:
     which: dict = field(default_factory=lambda: {c: Counter() for c in CATEGORIES})
     mismatches: list = field(default_factory=list)
     coverage: Counter = field(default_factory=Counter)
+    kinds: Counter = field(default_factory=Counter)      # expectations by kind (legal, illegal, ...)
+    compared: int = 0                                     # values compared with a known value
 
     def add(self, m):
         self.counts[m.category] += 1
         self.mismatches.append(m)
-        f = m.calls[m.call]["f"] if m.call < len(m.calls) else "exit"
-        self.which[m.category][f"fmi2{f} in {m.phase}" if m.category == ILLEGAL_ACCEPTED
-                               else f"fmi2{f}"] += 1
+        f = f"fmi2{m.calls[m.call]['f']}" if m.call < len(m.calls) else "process exit"
+        self.which[m.category][f"{f} in {m.phase}" if m.category == ILLEGAL_ACCEPTED else f] += 1
 
     @property
     def failed(self):
@@ -2049,6 +2054,8 @@ class Report:
             self.which[c].update(other.which[c])
         self.mismatches += other.mismatches
         self.coverage.update(other.coverage)
+        self.kinds.update(other.kinds)
+        self.compared += other.compared
 
 
 def judge_run(fmu, seq, run, report):
@@ -2065,12 +2072,14 @@ def judge_run(fmu, seq, run, report):
         report.coverage[(call["f"], phase)] += 1
         if exp.checked:
             report.checked += 1
+            report.kinds[exp.kind] += 1
         found = {}
         for cat, text in judge.advance(call, exp, res):
             found.setdefault(cat, []).append(text)
         for cat, texts in found.items():
             text = "; ".join(texts[:4]) + (f"; and {len(texts) - 4} more" if len(texts) > 4 else "")
             report.add(Mismatch(fmu.name, seq.id, i, cat, text, calls, res, phase))
+    report.compared += judge.compared
     if run.fault:
         fault = run.fault
         cat = {"crash": CRASHES, "exit crash": CRASHES, "hang": HANGS, "exit hang": HANGS}.get(
@@ -2130,7 +2139,9 @@ def fuzz(fmus, n, seed=0, timeout=10.0, batch=10, jobs=2, max_calls=40, workdir=
 
 def format_report(rep, fmu=None, show=5, fmus_dir=None):
     head = f"{rep.fmu}" + (f" ({fmu.flavour} flavour, {fmu.kind})" if fmu else "")
-    lines = [f"{head}: {rep.sequences} sequences, {rep.calls} calls, {rep.checked} checked"]
+    kinds = ", ".join(f"{k} {v}" for k, v in rep.kinds.most_common())
+    lines = [f"{head}: {rep.sequences} sequences, {rep.calls} calls, {rep.checked} checked "
+             f"({kinds}), {rep.compared} returned values compared with known ones"]
     for c in CATEGORIES:
         which = ", ".join(f"{k}: {v}" for k, v in rep.which[c].most_common(6))
         lines.append(f"  {c:<30} {rep.counts[c]:>6}" + (f"   ({which})" if which else ""))
@@ -2310,33 +2321,37 @@ def probe_deserialize(fmu, foreign_hex=None):
     """Garbage, truncated, tampered and foreign bytes into fmi2DeSerializeFMUstate; then the
     valid state brings the instance back from error to stepComplete."""
     ts = fmu.by_name.get("Ts")
-    sources = [{"literal": ""}, {"literal": "{}"}, {"random": "blob:0", "seed": 1},
-               {"random": 7, "seed": 2},
-               {"blob": 0, "tamper": {"op": "truncate", "keep": "half"}},
-               {"blob": 0, "tamper": {"op": "truncate", "keep": "minus1"}},
-               {"blob": 0, "tamper": {"op": "append"}},
-               {"blob": 0, "tamper": {"op": "flip", "seed": 3, "count": 1}},
-               {"blob": 0, "tamper": {"op": "flip", "seed": 4, "count": 8}},
-               {"blob": 0, "tamper": {"op": "json", "edit": "t_next", "seed": 5}},
-               {"blob": 0, "tamper": {"op": "json", "edit": "Ts0", "vr": None if ts is None else ts.vr,
-                                      "seed": 6}},
-               {"blob": 0, "tamper": {"op": "json", "edit": "initialized", "seed": 7}},
-               {"blob": 0, "tamper": {"op": "json", "edit": "values_short", "seed": 8}}]
+    sources = [("empty", {"literal": ""}), ("b'{}'", {"literal": "{}"}),
+               ("random bytes, as long as a state", {"random": "blob:0", "seed": 1}),
+               ("7 random bytes", {"random": 7, "seed": 2}),
+               ("first half", {"blob": 0, "tamper": {"op": "truncate", "keep": "half"}}),
+               ("one byte short", {"blob": 0, "tamper": {"op": "truncate", "keep": "minus1"}}),
+               ("5 bytes appended", {"blob": 0, "tamper": {"op": "append"}}),
+               ("1 byte flipped in the second half", {"blob": 0, "tamper": {"op": "flip", "seed": 3, "count": 1}}),
+               ("8 bytes flipped in the second half", {"blob": 0, "tamper": {"op": "flip", "seed": 4, "count": 8}}),
+               ("JSON t_next = -1e308 (else flipped)", {"blob": 0, "tamper": {"op": "json", "edit": "t_next", "seed": 5}}),
+               ("JSON Ts = 0 in values (else flipped)", {"blob": 0, "tamper": {"op": "json", "edit": "Ts0",
+                                                        "vr": None if ts is None else ts.vr, "seed": 6}}),
+               ('JSON initialized = "maybe" (else flipped)', {"blob": 0, "tamper": {"op": "json", "edit": "initialized",
+                                                              "seed": 7}}),
+               ("JSON values one short (else flipped)", {"blob": 0, "tamper": {"op": "json", "edit": "values_short",
+                                                         "seed": 8}})]
     if foreign_hex:
-        sources.append({"hex": foreign_hex})
+        sources.append(("another FMU's state", {"hex": foreign_hex}))
     seqs = []
-    for j, src in enumerate(sources):
+    for j, (label, src) in enumerate(sources):
         calls, t = _start(fmu, steps=4, inputs=_default_input(fmu))
         calls += [_outputs(fmu), {"f": "GetFMUstate", "slot": 0},
                   {"f": "SerializedFMUstateSize", "slot": 0}, {"f": "SerializeFMUstate", "slot": 0, "blob": 0},
                   {"f": "DoStep", "t": t, "h": 2e-4},
                   {"f": "DeSerializeFMUstate", "slot": 1, "src": src},
+                  {"f": "SetFMUstate", "slot": 1},                      # NULL (or what was accepted)
                   {"f": "DoStep", "t": t + 2e-4, "h": 2e-4},            # error state: illegal
                   {"f": "DeSerializeFMUstate", "slot": 2, "src": {"blob": 0}},
                   {"f": "SetFMUstate", "slot": 2}, _outputs(fmu),
                   {"f": "DoStep", "t": t, "h": 2e-4}, _outputs(fmu),
                   {"f": "FreeFMUstate", "slot": 0}, {"f": "FreeFMUstate", "slot": 2}] + _end()
-        seqs.append(Sequence((f"deserialize {json.dumps(src)[:60]}", j), calls))
+        seqs.append(Sequence((f"deserialize {label}", j), calls))
     return seqs
 
 

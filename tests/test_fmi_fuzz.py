@@ -7,6 +7,8 @@ process). A failure prints the counts, the first mismatches in full and the comm
 that replays a sequence: ``python tests/fmi_fuzz.py --fmus DIR --seed S --only NAME:I --show``.
 """
 
+import shutil
+import subprocess
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 
@@ -49,7 +51,8 @@ def test_seeded_fuzz_subset_obeys_the_contract(fuzz_reports, fuzz_env, fmu_dir, 
     fmi2OK, wrong statuses, wrong values and missing log messages."""
     rep = fuzz_reports[name]
     assert rep.sequences == SEQUENCES
-    assert not rep.failed, _explain(rep, fuzz_env[0][name], fmu_dir)
+    if rep.failed:
+        pytest.fail(_explain(rep, fuzz_env[0][name], fmu_dir), pytrace=False)
     assert rep.checked == rep.calls          # without a mismatch the judge never loses track
 
 
@@ -104,4 +107,53 @@ def test_probe(probe_reports, fuzz_env, fmu_dir, probe, name):
         assert hexes[PARTNER[name]], "could not get a serialized state of the partner FMU"
     rep = reports[(probe, name)]
     assert rep.sequences > 0 and rep.calls > 0
-    assert not rep.failed, _explain(rep, fuzz_env[0][name], fmu_dir)
+    if rep.failed:
+        pytest.fail(_explain(rep, fuzz_env[0][name], fmu_dir), pytrace=False)
+
+
+# ---- the runner itself, on a fake binary that misbehaves on demand -------------------------
+
+FAKE = r"""
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+typedef struct { void (*logger)(void *, const char *, int, const char *, const char *, ...); } CB;
+static void die_at_exit(void) { abort(); }
+void *fmi2Instantiate(const char *name, int type, const char *guid, const char *res, const CB *cb,
+                      int visible, int logging)
+{
+    if (cb && cb->logger) cb->logger(0, name, 0, "logAll", "hello %s, 100%% %d", name, 42);
+    if (name && strcmp(name, "exitcrash") == 0) atexit(die_at_exit);
+    return malloc(8);
+}
+void fmi2FreeInstance(void *c) { free(c); }
+int fmi2DoStep(void *c, double t, double h, int noSetPrior)
+{
+    if (h == 7.0) for (;;) pause();
+    if (h == 8.0) raise(SIGSEGV);
+    if (h == 9.0) _exit(5);
+    return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_runner_attributes_crashes_hangs_and_exit_crashes(tmp_path):
+    root = tmp_path / "Fake"
+    (root / "binaries" / "linux64").mkdir(parents=True)
+    (root / "fake.c").write_text(FAKE)
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(root / "binaries/linux64/Fake.so"),
+                    str(root / "fake.c")], check=True)
+    fmu = F.FmuInfo(root, "Fake", "Fake", "{guid}", "native", "generic", [], {}, {}, {}, [], dir=root)
+    inst = lambda name="a": {"f": "Instantiate", "name": name}  # noqa: E731
+    step = lambda h: {"f": "DoStep", "t": 0.0, "h": h}           # noqa: E731
+    free = {"f": "FreeInstance"}
+    seqs = [[inst(), step(1.0), free], [inst(), step(8.0), free], [inst(), step(1.0), free],
+            [inst(), step(7.0), free], [inst(), step(9.0)], [inst(), free], [inst("exitcrash"), free]]
+    runs = F.run_sequences(fmu, seqs, timeout=2.0, batch=10, workdir=str(tmp_path))
+    faults = [(r.fault["kind"], r.fault["call"], r.fault["how"]) if r.fault else None for r in runs]
+    assert faults == [None, ("crash", 1, "signal 11"), None, ("hang", 1, "no output"),
+                      ("crash", 1, "exit status 5"), None, ("exit crash", 2, "signal 6")]
+    assert [len(r.results) for r in runs] == [3, 1, 3, 1, 1, 2, 2]
+    assert runs[0].results[0]["logs"][0]["msg"] == "hello a, 100% 42"     # varargs formatted

@@ -1,0 +1,90 @@
+"""The sweep on Dask: a run equals a ``step`` run bit for bit, reruns skip what is done, a failing
+run is recorded, and 1 or 2 workers give the same rows."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.scenario import Scenario, simulate, window_metrics
+from harness.sweep import METRICS, read_runs
+
+pytestmark = pytest.mark.fmu
+GRID = ["--mode", "multiscale", "--mode", "conventional", "--duration", "0.1",
+        "--vary", "controller.q_int=1e10,x1", "--vary", "plant.a21=x0.9,x1.1"]
+
+
+def sweep(capsys, fmu_dir, out, *extra, flavour="native"):
+    status = main(["--fmus", str(fmu_dir), "--flavour", flavour, "sweep", *extra, "--out", str(out)])
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    return read_runs(out / "runs.csv")
+
+
+def test_a_sweep_run_equals_a_step_run_bit_for_bit(capsys, fmu_dir, tmp_path):
+    rows = sweep(capsys, fmu_dir, tmp_path / "s", *GRID, "--workers", "2", "--load", "0.1@0.06")
+    assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
+    for row in rows[:3]:
+        sc = Scenario(mode=row["mode"], duration=0.1, loads=[(0.06, 0.1)], flavour="native",
+                      controller={"q_int": row["controller.q_int"]}, plant={"a21": row["plant.a21"]})
+        ref = window_metrics(sc, simulate(sc, fmu_dir))
+        for key in METRICS + ("load1_peak_deviation_m",):
+            assert row[key] == ref[key] or (np.isnan(row[key]) and np.isnan(ref[key])), key
+    # and the CLI's step of the same parameters writes the same metrics
+    first = rows[0]
+    assert main(["--fmus", str(fmu_dir), "--flavour", "native", "step", "--mode", first["mode"],
+                 "--amplitude", "1e-3", "--duration", "0.1", "--load", "0.1@0.06",
+                 "--param", f"controller.q_int={first['controller.q_int']!r}",
+                 "--param", f"plant.a21={first['plant.a21']!r}", "--out", str(tmp_path / "step")]) == 0
+    step = json.loads((tmp_path / "step" / "metrics.json").read_text())
+    for key in METRICS:
+        assert first[key] == step[key] or (np.isnan(first[key]) and step[key] is None), key
+    for png in ("hist_overshoot_pct.png", "overshoot_pct_vs_plant.a21.png", "grid_map.png"):
+        assert (tmp_path / "s" / png).stat().st_size > 5000
+
+
+def test_a_rerun_skips_the_runs_done_and_completes_the_rest(capsys, fmu_dir, tmp_path):
+    out = tmp_path / "s"
+    rows = sweep(capsys, fmu_dir, out, *GRID, "--workers", "1")
+    lines = (out / "runs.csv").read_text().splitlines()
+    (out / "runs.csv").write_text("\n".join(lines[:4]) + "\n")          # 3 of 8 kept
+    again = sweep(capsys, fmu_dir, out, *GRID, "--workers", "1")
+    assert len(again) == 8 and len({r["key"] for r in again}) == 8
+    assert [r["wall_s"] for r in again[:3]] == [r["wall_s"] for r in rows[:3]]   # not rerun
+    sweep(capsys, fmu_dir, out, *GRID, "--workers", "1")
+    assert len(read_runs(out / "runs.csv")) == 8
+
+
+def test_a_failing_run_is_recorded_not_fatal(capsys, fmu_dir, tmp_path):
+    rows = sweep(capsys, fmu_dir, tmp_path / "s", "--mode", "multiscale", "--duration", "0.05",
+                 "--vary", "controller.r_u=-1,1", "--vary", "plant.a21=x1,x8", "--workers", "2")
+    status = {(r["controller.r_u"], round(r["plant.a21"])): r["status"] for r in rows}
+    assert status[(-1.0, 5478)].startswith("failed: ") and "r_u: the LQ input weight" in status[(-1.0, 5478)]
+    assert status[(1.0, 5478)] == "ok"
+    assert status[(1.0, 43820)] == "unstable"
+
+
+def test_one_and_two_workers_give_the_same_rows(capsys, fmu_dir, tmp_path):
+    spread = ["--mode", "multiscale", "--duration", "0.05", "--monte-carlo", "6", "--spread",
+              "plant.a21=10%", "--spread", "plant.b2=normal:5%", "--seed", "3", "--noise-pos", "1e-9"]
+    one = sweep(capsys, fmu_dir, tmp_path / "one", *spread, "--workers", "1")
+    two = sweep(capsys, fmu_dir, tmp_path / "two", *spread, "--workers", "2")
+    key = lambda rows: {r["key"]: {k: v for k, v in r.items() if k != "wall_s"} for r in rows}  # noqa: E731
+    assert key(one) == key(two) and len(one) == 6
+    a21 = [r["plant.a21"] for r in one]
+    assert all(0.9 * 5477.53 <= a <= 1.1 * 5477.53 for a in a21) and len(set(a21)) == 6
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--vary", "controller.q_in=1,2"], "did you mean q_int"),
+    (["--vary", "controller.q_int=1,fast"], "expected a number or xFACTOR"),
+    (["--monte-carlo", "5", "--spread", "plant.a21=150%"], "must lie in"),
+    (["--spread", "plant.a21=10%"], "needs --monte-carlo"),
+    (["--monte-carlo", "5"], "give --spread"),
+])
+def test_bad_sweep_arguments_are_refused_in_one_line(capsys, fmu_dir, tmp_path, argv, says):
+    status = main(["--fmus", str(fmu_dir), "sweep", *argv, "--out", str(tmp_path / "s")])
+    err = capsys.readouterr().err
+    assert status == 2 and says in err and err.count("\n") == 1
