@@ -14,6 +14,7 @@ error-status message and returns fmi2Error from that call. Once failed, an
 instance stays failed: every later ``do_step`` repeats the reason.
 """
 
+import ctypes
 import json
 import math
 
@@ -77,7 +78,12 @@ class TableSlave(Fmi2Slave):
         self.failure = None
         self.t_next = None
         self.initialized = False
-        self.values = [NAN if v.start is None else v.start for v in iface.variables]
+        if any(v.type == "String" for v in iface.variables):
+            raise TypeError("the slaves keep their values as doubles: no String variables")
+        # every value as a double, in one block the binary shim reads and writes directly
+        # for fmi2GetReal/fmi2SetReal (announce_values), without a call into Python
+        self.values = (ctypes.c_double * len(iface.variables))(
+            *[NAN if v.start is None else float(v.start) for v in iface.variables])
         for vr, var in enumerate(iface.variables):
             cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[var.type]
             self.register_variable(cls(var.name, causality=_CAUSALITY[var.causality],
@@ -96,6 +102,24 @@ class TableSlave(Fmi2Slave):
         self._inputs_real = {vr for vr, v in enumerate(variables)
                              if v.causality == "input" and v.type == "Real"}
         self.check_shared_modules()
+        self.announce_values()
+
+    #: What the shim may do with each value: a Real input (set any time), parameter (set
+    #: before initialization ends), output or calculated parameter (read only); n: not a Real.
+    _KINDS = {"input": "i", "parameter": "p", "output": "o", "calculatedParameter": "c"}
+
+    def announce_values(self):
+        """Tell the binary shim where the values are: one log line it keeps to itself.
+
+        ``\x02shim-values <address> <count> <kinds>``, a kind letter per value
+        reference. The shim then serves fmi2GetReal of any Real and fmi2SetReal of
+        inputs (and of parameters before initialization ends) from this block,
+        and hands everything else to the slave as before.
+        """
+        kinds = "".join(self._KINDS[v.causality] if v.type == "Real" else "n"
+                        for v in self.INTERFACE.variables)
+        self.log(f"\x02shim-values {ctypes.addressof(self.values)} {len(self.values)} {kinds}",
+                 Fmi2Status.ok)
 
     # pythonfmu's get_real/set_real check the type of every variable and call a
     # lambda per value; these index the value list.
@@ -166,7 +190,9 @@ class TableSlave(Fmi2Slave):
     # FMU state: pythonfmu saves only the registered variables; an FMU's state
     # is all of it (the stepper, the protocol position, the failure), as JSON.
     def _get_fmu_state(self):
-        return {"values": list(self.values), "failure": self.failure, "t_next": self.t_next,
+        values = [int(v) if var.type in ("Integer", "Boolean") else v
+                  for v, var in zip(self.values, self.INTERFACE.variables)]
+        return {"values": values, "failure": self.failure, "t_next": self.t_next,
                 "initialized": self.initialized, "internal": self.internal_state()}
 
     def _set_fmu_state(self, state):
@@ -176,7 +202,10 @@ class TableSlave(Fmi2Slave):
             self.refuse(f"fmi2SetFMUstate: not a valid state of this FMU: {exc}")
             return
         for key, value in restored.items():
-            setattr(self, key, value)
+            if key == "values":
+                self.values[:] = [float(v) for v in value]     # in place: the shim reads this block
+            else:
+                setattr(self, key, value)
 
     def _checked_state(self, state):
         """The attributes a state sets, each checked (nothing is set before all are valid)."""

@@ -89,9 +89,9 @@ class Context:
             self.cache[key] = simulate(sc, self.fmus)
         return self.cache[key]
 
-    def save(self, fig, name, columns):
+    def save(self, fig, name, columns, **layout):
         """Write ``<name>.csv`` (the data drawn) and ``<name>.png`` side by side."""
         from .plots import save_figure
 
         write_columns(self.out / f"{name}.csv", columns)
-        save_figure(fig, self.out / f"{name}.png")
+        save_figure(fig, self.out / f"{name}.png", **layout)

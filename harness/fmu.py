@@ -281,6 +281,12 @@ class Fmu:
     def do_step(self, t, h):
         self.check("fmi2DoStep", self._do_step(self.component, t, h, 1))
 
+    def raw_addresses(self):
+        """``(component, fmi2SetReal, fmi2DoStep, fmi2GetReal)`` as raw addresses, for the C loop."""
+        dll = self._slave.dll
+        return (self.component, *(ctypes.cast(getattr(dll, f), ctypes.c_void_p).value
+                                  for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")))
+
     def raw_calls(self):
         """The per-step fast path: ``(component, set_real, do_step, get_real)``, plain ctypes
         functions taking raw addresses and returning the status (check it with :meth:`check`)."""

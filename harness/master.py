@@ -30,11 +30,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .fastloop import loop, ports_of
 from .fmu import FmuError
 
 __all__ = ["Connection", "RunError", "Result", "Algorithm", "Recorder", "run", "ORDERS"]
 
 ORDERS = ("gauss-seidel", "jacobi")
+_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
 
 
 @dataclass(frozen=True)
@@ -106,12 +108,12 @@ class Algorithm:
         Communication step and start time.
     order : {"gauss-seidel", "jacobi"}
     rows : int
-        Rows of the exchange buffers: ``n_steps + 1`` to keep the whole run
-        in them (the recorder then copies nothing), or 2 (a recorder keeps
-        what it wants of each step).
+        Rows of the exchange buffers, a ring: ``n_steps + 1`` to keep the
+        whole run in them (the recorder then copies nothing), or fewer (the
+        recorder keeps what it wants of each chunk of ``rows - 1`` steps).
     """
 
-    def __init__(self, fmus, connections, sources, h, n_steps, order="gauss-seidel", t0=0.0, rows=2):
+    def __init__(self, fmus, connections, sources, h, n_steps, order="gauss-seidel", t0=0.0, rows=None):
         if order not in ORDERS:
             raise ValueError(f"order must be one of {ORDERS}, got {order!r}")
         if not h > 0:
@@ -127,6 +129,7 @@ class Algorithm:
                 raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
             if len(values) < n_steps:
                 raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {n_steps} steps")
+        rows = n_steps + 1 if rows is None else max(2, int(rows))
         self.fmus, self.h, self.t0, self.order, self.rows = list(fmus), h, t0, order, rows
         self.ports = {}
         for f in fmus:
@@ -151,16 +154,49 @@ class Algorithm:
     def steps(self, k_from, k_to, recorder=None, progress=False):
         """Communication steps ``k_from .. k_to - 1``; raises FmuError at a failed call.
 
-        ``recorder.keep(k)`` is called after step k, when row k is complete.
-        The per-step calls are the FMUs' raw ones (:meth:`Fmu.raw_calls`).
+        The steps run in chunks of at most ``rows - 1`` (the ring's rows);
+        after each, ``recorder.keep_range(a, b)`` is given its completed steps
+        (also those before a failed call). The loop is the compiled one of
+        :mod:`harness.fastloop` where a C compiler exists, else the same calls
+        from Python.
         """
+        fast = loop()
+        ports = None
+        if fast is not None:
+            ports, self._keep = ports_of(self)
+        which, status = ctypes.c_int(0), ctypes.c_int(0)
+        chunk = max(1, min(self.rows - 1, 2048 if progress else k_to - k_from))
+        shown = [-1]
+        k = k_from
+        while k < k_to:
+            end = min(k + chunk, k_to)
+            if fast is not None:
+                failed = fast(ports, len(self.sequence), k, end, self.rows, self.t0, self.h,
+                              ctypes.byref(which), ctypes.byref(status))
+                failure = None if failed < 0 else (failed, self.sequence[which.value // 3].fmu,
+                                                    _CALLS[which.value % 3], status.value)
+            else:
+                failure = self._python_steps(k, end)
+            done = end if failure is None else failure[0]
+            if recorder is not None:
+                recorder.keep_range(k, done)
+            if failure is not None:
+                _, fmu, function, code = failure
+                fmu.check(function, code)
+            k = end
+            if progress:
+                _progress(k, k_to, shown)
+        if progress:
+            sys.stderr.write("\n")
+
+    def _python_steps(self, k_from, k_to):
+        """The loop of fastloop.c in Python: None, or (step, fmu, function, status) of a failure."""
         R, t0, h = self.rows, self.t0, self.h
         plan = [(p.fmu, *p.fmu.raw_calls(), p.in_vrs, p.out_vrs, p.n_in, p.n_out, p.in_flat,
                  ctypes.addressof(p.in_flat), ctypes.addressof(p.out_flat), 8 * p.n_in, 8 * p.n_out,
                  [(col, src.out_flat, src.n_out, scol, same) for col, src, scol, same in p.links],
                  [(col, values) for col, port, values in self.sources if port is p])
                 for p in self.sequence]
-        shown = [-1]
         for k in range(k_from, k_to):
             t = t0 + k * h
             row, nxt = k % R, (k + 1) % R
@@ -173,19 +209,14 @@ class Algorithm:
                     in_flat[base + col] = src_flat[(nxt if same else row) * src_n + scol]
                 s = set_real(comp, in_vrs, n_in, in_addr + row * in_stride)
                 if s > 1:
-                    fmu.check("fmi2SetReal", s)
+                    return k, fmu, "fmi2SetReal", s
                 s = do_step(comp, t, h, 1)
                 if s > 1:
-                    fmu.check("fmi2DoStep", s)
+                    return k, fmu, "fmi2DoStep", s
                 s = get_real(comp, out_vrs, n_out, out_addr + nxt * out_stride)
                 if s > 1:
-                    fmu.check("fmi2GetReal", s)
-            if recorder is not None:
-                recorder.keep(k)
-            if progress:
-                _progress(k + 1, k_to, shown)
-        if progress:
-            sys.stderr.write("\n")
+                    return k, fmu, "fmi2GetReal", s
+        return None
 
     def columns(self):
         """``(names, [(port, "IN" | "OUT", column)])`` of a record row, ``time`` excluded."""
@@ -210,52 +241,64 @@ class Recorder:
     every : int
         Keep row k if ``k % every == 0`` or it is the last.
     stream : path, optional
-        Append the kept rows to this CSV file (header first) in chunks of
-        ``chunk`` rows instead of keeping them; :meth:`table` then holds
-        none. Memory stays that of one chunk, whatever the run's length.
+        Append the kept rows to this CSV file (header first) as the chunks
+        come instead of keeping them; :meth:`table` then holds none. Memory
+        stays that of the algorithm's ring, whatever the run's length.
+    observers : list of callables, optional
+        Each is given ``(steps, rows)`` of every chunk: all its steps (not
+        only the kept ones) and their rows (``time`` first, then the columns
+        of :meth:`Algorithm.columns`), for statistics of the whole run.
     """
 
-    def __init__(self, algorithm, n_steps, every=1, stream=None, chunk=4096):
+    def __init__(self, algorithm, n_steps, every=1, stream=None, observers=()):
         if every < 1:
             raise ValueError(f"every must be >= 1, got {every!r}")
         self.alg, self.n, self.every, self.stream = algorithm, n_steps, int(every), stream
+        self.observers = list(observers)
         self.names, self._where = algorithm.columns()
         self.direct = algorithm.rows >= n_steps + 1 and every == 1 and stream is None
-        size = chunk if stream is not None else (0 if self.direct else (n_steps - 1) // self.every + 2)
-        self._rows = np.zeros((size, len(self.names) + 1))
-        self._count = 0               # rows kept (in memory, or in this chunk)
-        self._written = 0             # rows written to the stream
+        self._chunks = []
         self._file = None
         self.last = -1                # the latest step kept
 
-    def keep(self, k):
-        """Called after step k: row k (inputs of step k, outputs at t_k) is complete."""
-        if self.direct or not (k % self.every == 0 or k == self.n - 1):
-            self.last = k
-            return
-        row = k % self.alg.rows
-        dest = self._rows[self._count]
-        dest[0] = self.alg.t0 + k * self.alg.h
-        for i, (port, kind, j) in enumerate(self._where):
-            dest[i + 1] = (port.IN if kind == "IN" else port.OUT)[row, j]
-        self._count += 1
-        self.last = k
-        if self.stream is not None and self._count == len(self._rows):
-            self.flush()
+    def _rows(self, steps):
+        """Rows of the given steps (still in the ring): time, then the columns."""
+        rows = steps % self.alg.rows
+        block = np.empty((steps.size, len(self.names) + 1))
+        block[:, 0] = self.alg.t0 + steps * self.alg.h
+        col = 1
+        for p in self.alg.sequence:
+            block[:, col:col + p.n_in] = p.IN[rows]
+            col += p.n_in
+            block[:, col:col + p.n_out] = p.OUT[rows]
+            col += p.n_out
+        return block
 
-    def flush(self):
-        """Write the rows kept so far to the stream (stream mode)."""
-        if self.stream is None or self._count == 0:
+    def keep_range(self, a, b):
+        """Steps ``a .. b-1`` are complete: keep (or stream) their rows that are to be kept."""
+        if b <= a:
+            return
+        self.last = b - 1
+        steps = np.arange(a, b)
+        if self.observers:
+            block = self._rows(steps)
+            for observe in self.observers:
+                observe(steps, block)
+        if self.direct:
+            return
+        kept = steps[(steps % self.every == 0) | (steps == self.n - 1)]
+        if kept.size == 0:
+            return
+        block = self._rows(kept)
+        if self.stream is None:
+            self._chunks.append(block)
             return
         if self._file is None:
             self._file = open(self.stream, "w")
             self._file.write(",".join(["time"] + self.names) + "\n")
-        np.savetxt(self._file, self._rows[:self._count], delimiter=",", fmt="%.17g")
-        self._written += self._count
-        self._count = 0
+        np.savetxt(self._file, block, delimiter=",", fmt="%.17g")
 
     def close(self):
-        self.flush()
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -270,9 +313,10 @@ class Recorder:
             for name, (port, kind, j) in zip(self.names, self._where):
                 table[name] = (port.IN if kind == "IN" else port.OUT)[:rows, j]
             return table
-        table = np.zeros(self._count, dtype=dtype)
+        data = np.vstack(self._chunks) if self._chunks else np.zeros((0, len(self.names) + 1))
+        table = np.zeros(len(data), dtype=dtype)
         for i, name in enumerate(["time"] + self.names):
-            table[name] = self._rows[:self._count, i]
+            table[name] = data[:, i]
         return table
 
 
@@ -284,8 +328,12 @@ def _progress(k, n, shown):
         sys.stderr.flush()
 
 
+#: Rows of the ring buffers of a run that does not keep every row in them.
+RING = 4097
+
+
 def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
-        start_values=None, progress=False, every=1, stream=None):
+        start_values=None, progress=False, every=1, stream=None, observers=()):
     """Initialize the FMUs, run ``n_steps`` communication steps, free them: the common lifecycle.
 
     Parameters
@@ -297,7 +345,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         As for :class:`Algorithm` (``signals``: its sources).
     start_values : dict, optional
         ``{instance: {variable: value}}`` set in initialization mode.
-    every, stream
+    every, stream, observers
         As for :class:`Recorder`.
 
     Returns
@@ -312,8 +360,8 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     """
     direct = every == 1 and stream is None
     alg = Algorithm(fmus, connections, signals, h, n_steps, order, t0,
-                    rows=n_steps + 1 if direct else 2)
-    recorder = Recorder(alg, n_steps, every, stream)
+                    rows=n_steps + 1 if direct else min(RING, n_steps + 1))
+    recorder = Recorder(alg, n_steps, every, stream, observers)
     k = 0
     try:
         start_values = start_values or {}

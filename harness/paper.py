@@ -26,14 +26,14 @@ from .analysis import (closed_loop_stable, loops, margins, nyquist_contour, read
 from .experiments import Claim, Context, Experiment
 from .files import write_columns, write_json
 from .metrics import load_metrics, step_metrics
-from .plots import draw_loads, eng, plot_responses, plt, save_figure, time_scale, wrap_title
+from .plots import draw_loads, eng, plot_responses, plt, time_scale, wrap_title
 from .report import fmt_ms, inf_if_missing
 from .scenario import MODES, fmu_paths
 
 __all__ = ["run_paper", "EXPERIMENTS", "RUNS", "Run", "context", "experiment"]
 
-#: The paper's plant (eq. 22), from the control core: A, B and the tracked output C' = [1, 0].
-A, B, CP = MAGLEV_SPEC.A, MAGLEV_SPEC.B, MAGLEV_SPEC.Cp
+#: The paper's plant (eq. 22), from the control core (its C' = [1, 0] is analysis.C_INT).
+A, B = MAGLEV_SPEC.A, MAGLEV_SPEC.B
 MODEL = {"a21": float(A[1, 0]), "b2": float(B[1, 0])}
 #: At rest (x1' = a11 x1 + a12 x2 = 0) the second state is this multiple of the position: 5.69.
 REST_RATIO = -float(A[0, 0]) / float(A[0, 1])
@@ -81,17 +81,20 @@ class Run:
         return {"color": self.color, "ls": self.ls}
 
 
+def sci(x):
+    """A weight as the paper writes it: ``1e12``."""
+    mantissa, exponent = f"{x:.0e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
 RUNS = {
     "lq_1e8": Run("conventional", 1e8, "conventional LQ, q_int = 1e8", "C0", "--"),
     "lq_1e14": Run("conventional", 1e14, "conventional LQ, q_int = 1e14", "C1", "-."),
-    "lq_1e12": Run("conventional", Q_INT, f"conventional LQ, q_int = {Q_INT:.0e}".replace("e+", "e"),
-                   "C2", ":"),
-    "multiscale": Run("multiscale", Q_INT, f"multiscale, q_int = {Q_INT:.0e}".replace("e+", "e"),
-                      "C3", "-"),
-    "switching": Run("switching", Q_INT, f"gain switching {Q_TRACK:.0e} -> {Q_INT:.0e}"
-                     .replace("e+", "e"), "C4", (0, (5, 1, 1, 1))),
-    "reset": Run("reset", Q_INT, f"integral reset, q_int = {Q_INT:.0e}".replace("e+", "e"),
-                 "C5", (0, (1, 1))),
+    "lq_1e12": Run("conventional", Q_INT, f"conventional LQ, q_int = {sci(Q_INT)}", "C2", ":"),
+    "multiscale": Run("multiscale", Q_INT, f"multiscale, q_int = {sci(Q_INT)}", "C3", "-"),
+    "switching": Run("switching", Q_INT, f"gain switching {sci(Q_TRACK)} -> {sci(Q_INT)}", "C4",
+                     (0, (5, 1, 1, 1))),
+    "reset": Run("reset", Q_INT, f"integral reset, q_int = {sci(Q_INT)}", "C5", (0, (1, 1))),
 }
 
 
@@ -119,13 +122,13 @@ def _step(res, amplitude, y0=0.0):
     return step_metrics(res["time"], res["loop.y"], res["loop.u"], y0=y0, target=amplitude)
 
 
-def _tms(ctx_t):
-    """Time axis factor and label of a run's time column."""
-    f, unit = time_scale(float(ctx_t[-1]))
+def _tms(t):
+    """Time axis factor and label of a run's time column ``t``."""
+    f, unit = time_scale(float(t[-1]))
     return f, f"time ({unit})"
 
 
-def _step_figure(ctx, labels, name, title, xlim=None):
+def _step_figure(ctx, labels, name, title, inset=(0.0, 0.1)):
     """1-mm steps of the runs ``labels``: the figure and CSV ``name``; step metrics by label."""
     runs = {label: sim(ctx, label, duration=1.0) for label in labels}
     first = runs[labels[0]]
@@ -135,7 +138,7 @@ def _step_figure(ctx, labels, name, title, xlim=None):
         cols[f"{label}.u_N"] = res["loop.u"]
     write_columns(ctx.out / f"{name}.csv", cols)
     plot_responses(ctx.out / f"{name}.png", [(RUNS[k].legend, runs[k]) for k in labels], STEP,
-                   title, styles=[RUNS[k].style for k in labels], xlim=xlim)
+                   title, styles=[RUNS[k].style for k in labels], inset=inset)
     return {label: _step(res, STEP) for label, res in runs.items()}
 
 
@@ -273,11 +276,11 @@ def _fig4(ctx):
                         lw=1.2, label=f"model, {label} initial mismatch")
             ax.plot(t * 1e3, res[f"plant.x_{state}"] * 1e3, ls_plant, color=colors[label], lw=1.5,
                     label=f"plant, {label}" if label != "nominal" else "plant, no mismatch")
-    for label, tc in conv.items():
-        axes[0].axvline(tc * 1e3, color=colors[label], lw=0.8, alpha=0.6)
-    axes[0].annotate(f"model within 2 % of the plant after {max(conv.values()) * 1e3:.0f} ms",
-                     (max(conv.values()) * 1e3, 0.45), xytext=(4, 0), textcoords="offset points",
-                     fontsize=8)
+    tc = max(conv.values())
+    axes[0].axvline(tc * 1e3, color="0.4", lw=0.8, ls="--")
+    axes[0].annotate(f"model within 2 % of the initial\nmismatch from the plant after {tc * 1e3:.0f} ms",
+                     (tc * 1e3, 0.8), xytext=(-4, 0), textcoords="offset points", fontsize=8,
+                     ha="right", va="center", color="0.3")
     axes[0].set_ylabel("position (mm)")
     axes[1].set_ylabel("second state (mm/s)")
     axes[1].set_xlabel("time (ms)")
@@ -346,68 +349,80 @@ def _gm_text(m):
     return text + f"), PM {m['phase_margin_deg']:.1f} deg"
 
 
-def _arrow(ax, z, i, color, step=3):
-    """An arrow on the curve ``z`` at index ``i``, in the direction of the contour."""
-    a, b = z[max(i - step, 0)], z[min(i + step, len(z) - 1)]
-    ax.annotate("", xy=(b.real, b.imag), xytext=(a.real, a.imag),
-                arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.2, "mutation_scale": 14})
+def _arrows(ax, z, keep, color, fractions):
+    """Arrows on the drawn curve ``z`` where ``keep``, at these fractions of its length, in the
+    direction of the contour."""
+    idx = np.flatnonzero(keep)
+    if idx.size < 8:
+        return
+    seg = np.abs(np.diff(z[idx]))
+    length = np.concatenate([[0.0], np.cumsum(np.where(np.isfinite(seg), seg, 0.0))])
+    for fr in fractions:
+        k = int(np.searchsorted(length, fr * length[-1]))
+        k = min(max(k, 2), idx.size - 3)
+        a, b = z[idx[k - 2]], z[idx[k + 2]]
+        ax.annotate("", xy=(b.real, b.imag), xytext=(a.real, a.imag),
+                    arrowprops={"arrowstyle": "-|>", "color": color, "lw": 1.0,
+                                "mutation_scale": 18, "shrinkA": 0, "shrinkB": 0})
 
 
 def _fig5(ctx):
     L = loops(ctx.design)
     out, cols = {}, {}
     R = NYQUIST_RADIUS
-    fig, ax = plt.subplots(figsize=(8, 8.6))
-    for (label, sysl), (ls, color) in zip(L.items(), (("-", "C0"), ("--", "C1"), ("-.", "C2"))):
+    fig, ax = plt.subplots(figsize=(8, 9.6))
+    for k, ((label, sysl), (ls, color)) in enumerate(zip(L.items(), (("-", "C0"), ("--", "C1"),
+                                                                       ("-.", "C2")))):
         out[label] = margins(sysl)
         c = nyquist_contour(sysl)
         z = c["L"]
         mag = np.abs(z)
         drawn = np.where(mag > R, z / np.maximum(mag, 1e-300) * R, z)
         cols[f"{label}.f_hz"], cols[f"{label}.re"], cols[f"{label}.im"] = c["f_hz"], z.real, z.imag
-        inside = np.where(mag <= R, drawn, np.nan)
-        outside = np.where(mag > R, drawn, np.nan)
-        pos, neg = c["part"] > 0, c["part"] < 0
-        ax.plot(np.where(pos, inside, np.nan).real, np.where(pos, inside, np.nan).imag, ls,
-                color=color, lw=1.6, label=f"{label}: {_gm_text(out[label])}")
-        ax.plot(np.where(neg, inside, np.nan).real, np.where(neg, inside, np.nan).imag, ls,
-                color=color, lw=0.9, alpha=0.7)
-        ax.plot(outside.real, outside.imag, ":", color=color, lw=1.4, alpha=0.8)
-        # arrows in the contour's direction: on each frequency branch and on the arc at infinity
-        for part in (-1, 1):
-            idx = np.flatnonzero((c["part"] == part) & (mag <= R) & (mag > 0.3))
-            if idx.size:
-                _arrow(ax, drawn, int(idx[len(idx) // 2]), color)
-        arc = np.flatnonzero(c["part"] == 0)
-        _arrow(ax, drawn, int(arc[len(arc) // 2]), color)
+        pos, neg, near = c["part"] > 0, c["part"] < 0, mag <= R
+        for part, lw, alpha, name in ((pos, 1.7, 1.0, f"{label}: {_gm_text(out[label])}"),
+                                      (neg, 0.9, 0.75, None)):
+            shown = np.where(part & near, drawn, np.nan)
+            ax.plot(shown.real, shown.imag, ls, color=color, lw=lw, alpha=alpha, label=name)
+        far = np.where(~near, drawn, np.nan)
+        ax.plot(far.real, far.imag, ":", color=color, lw=1.4, alpha=0.8)
+        # arrows in the contour's direction: each frequency branch and the arc at infinity
+        shift = 0.06 * k
+        _arrows(ax, drawn, pos & near & (mag > 0.2), color, (0.3 + shift, 0.75 + shift))
+        _arrows(ax, drawn, neg & near & (mag > 0.2), color, (0.25 - shift, 0.7 - shift))
+        _arrows(ax, drawn, c["part"] == 0, color, (0.5 + shift,))
+    ax.plot([], [], ":", color="0.4", lw=1.4,
+            label=f"|L| > {R:g}, drawn on the circle |L| = {R:g}: the contour's small half circle "
+                  "round the integrator's pole maps to an arc at infinity")
     theta = np.linspace(0, 2 * np.pi, 400)
     ax.plot(np.cos(theta), np.sin(theta), color="0.75", lw=0.8)
-    ax.plot(R * np.cos(theta), R * np.sin(theta), color="0.85", lw=0.8, ls="--")
+    ax.plot(R * np.cos(theta), R * np.sin(theta), color="0.88", lw=0.8, ls="--")
     ax.plot([-1], [0], "r+", ms=14, mew=2)
+    ax.annotate("-1", (-1, 0), textcoords="offset points", xytext=(4, -12), color="r", fontsize=9)
     gm = out["continuous"]["gain_margin_lower_db"]
     g = 10 ** (gm / 20)
     ax.plot([-g], [0], "kx", ms=8)
-    ax.annotate(f"L = -{g:.2f}: stable while the loop gain is\nreduced by less than {gm:.1f} dB "
-                f"(to 1/{g:.2f})", (-g, 0), textcoords="offset points", xytext=(6, 10), fontsize=8)
-    ax.annotate(f"|L| > {R:g} drawn on this circle (dotted): the contour\nround the integrator's pole "
-                "closes through infinity", (-R / np.sqrt(2), R / np.sqrt(2)), textcoords="offset points",
-                xytext=(10, 12), fontsize=8, color="0.35")
-    lim = R * 1.08
+    ax.annotate(f"L = -{g:.2f} (continuous): the closed loop stays\nstable while the loop gain is "
+                f"reduced\nby less than {gm:.1f} dB (to 1/{g:.2f})", (-g, 0), xytext=(-3.4, -2.7),
+                fontsize=8, arrowprops={"arrowstyle": "->", "color": "0.3", "lw": 0.8})
+    lim = R * 1.06
     ax.set_xlim(-lim, 2.0)
     ax.set_ylim(-lim, lim)
     ax.set_aspect("equal")
     ax.set_xlabel("Re L")
     ax.set_ylabel("Im L")
     ax.set_title(wrap_title(
-        "Fig. 5: Nyquist plot of the multiscale loop broken at the plant input (point A), closed "
-        "contour: positive frequencies thick, negative thin, arrows in the contour's direction. One "
-        "counter-clockwise encirclement of -1 (+): the open loop has one unstable pole, the closed "
-        "loop is stable", 85), fontsize=10)
-    ax.legend(fontsize=7.5, loc="lower left")
+        "Fig. 5: Nyquist plot of the multiscale loop broken at the plant input (point A), the "
+        "closed contour: positive frequencies thick, negative thin, arrows in the contour's "
+        "direction. One counter-clockwise encirclement of -1: the open loop has one unstable "
+        "pole, the closed loop is stable. GM: by how much the loop gain may be reduced (or "
+        "raised) before the closed loop turns unstable", 80),
+        fontsize=10)
+    fig.legend(*ax.get_legend_handles_labels(), loc="lower center", fontsize=7.5, frameon=False)
     ax.grid(True, alpha=0.3)
     n = max(len(v) for v in cols.values())
     ctx.save(fig, "fig5", {k: np.pad(v, (0, n - len(v)), constant_values=np.nan)
-                           for k, v in cols.items()})
+                           for k, v in cols.items()}, rect=(0, 0.08, 1, 1))
     return out
 
 
@@ -489,18 +504,20 @@ def _fig6(ctx):
     b.semilogx(f, claim_pos, "-", color="tab:red", lw=2.2, alpha=0.8,
                label=f"paper: n -> position < {FIG6_CLAIMS['Tn_pos_above']:g} dB above 1 kHz")
     b.semilogx(f, claim_vel, "--", color="tab:red", lw=2.2, alpha=0.8,
-               label=f"paper: n -> velocity < {FIG6_CLAIMS['Tn_vel_above']:g} dB above 1 kHz")
+               label=f"paper: n -> velocity (second state) < {FIG6_CLAIMS['Tn_vel_above']:g} dB "
+                 "above 1 kHz")
     fc = result["Tn_pos_below_minus60db_from_hz"]
     b.plot([fc], [-60], "o", color="C0", ms=5,
            label=f"ours: n -> position {result['Tn_pos_max_db_above_1khz']:.1f} dB at 1 kHz, "
                  f"below -60 dB from {fc:.0f} Hz")
     for ax in (a, b):
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7.5, loc="lower left" if ax is b else "upper left")
+        ax.legend(fontsize=7.5, loc="upper left")
         ax.set_ylabel("magnitude (dB)")
     b.set_ylim(-80, 12)
-    a.set_title("Fig. 6: input sensitivity T_d (eq. 20, top) and output sensitivity T_n (eq. 21, "
-                "bottom) of the multiscale design, with the paper's claims (red, x)", fontsize=9.5)
+    a.set_title(wrap_title("Fig. 6: input sensitivity T_d (eq. 20, top) and output sensitivity T_n "
+                           "(eq. 21, bottom) of the multiscale design (q_int = 1e12), with the "
+                           "paper's claims (x, red lines) and ours (dots)", 95), fontsize=10)
     b.axvline(FIG6_CLAIMS["above_hz"], color="0.6", lw=0.8)
     b.set_xlabel("frequency (Hz)")
     ctx.save(fig, "fig6", {"f_hz": f, **{f"{k}_db": v for k, v in db.items()},
@@ -543,9 +560,10 @@ experiment(
 
 # Load step while holding -------------------------------------------------------------------
 
-def _deviation_figure(ctx, name, t, curves, d, title, ylabel, t_load, column="deviation_m"):
+def _deviation_figure(ctx, name, t, curves, d, title, ylabel, t_load, column="deviation_m",
+                      span=None):
     """Deviations in µm of the runs ``curves`` ({label: m}) over the load ``d`` (N) on its axis;
-    the CSV has ``<label>.<column>`` per run."""
+    the CSV has ``<label>.<column>`` per run. ``span``: ``(t0, t1, text)`` shaded."""
     fig, (ax, axd) = plt.subplots(2, 1, figsize=(8.5, 6.2), sharex=True,
                                   gridspec_kw={"height_ratios": [3.2, 1]})
     ft, tlabel = _tms(t)
@@ -553,6 +571,11 @@ def _deviation_figure(ctx, name, t, curves, d, title, ylabel, t_load, column="de
         ax.plot(t * ft, dev * 1e6, lw=1.5, label=RUNS[label].legend, **RUNS[label].style)
     axd.plot(t * ft, d, color="tab:red", lw=1.2)
     draw_loads((ax, axd), [(t_load, LOAD)], ft, label_ax=axd, unit="N")
+    if span is not None:
+        ax.axvspan(span[0] * ft, span[1] * ft, color=RUNS["switching"].color, alpha=0.08)
+        ax.annotate(span[2], (span[1] * ft, 0.5), xycoords=("data", "axes fraction"),
+                    xytext=(4, 0), textcoords="offset points", fontsize=7.5,
+                    color=RUNS["switching"].color, va="center")
     ax.set_ylabel(ylabel)
     ax.set_title(wrap_title(title, 95), fontsize=10)
     ax.legend(fontsize=8)
@@ -647,11 +670,10 @@ def _alternatives(ctx):
     steps = _step_figure(
         ctx, REMEDIES, "alternatives_step",
         "Sec. III remedies on the 1-mm setpoint step (from rest at 0, noise-free): conventional "
-        f"(mode 0) and multiscale (mode 1) at q_int = 1e12, gain switching (mode 2: the "
-        f"q_int = {Q_TRACK:.0e} design for {d['switch_time'] * 1e3:g} ms, then a "
-        f"{d['ramp_time'] * 1e3:g}-ms ramp to 1e12) and integral reset (mode 3: the integral held "
-        f"at zero until |y - r| <= {d['reset_band']:g} x the step)".replace("e+", "e"),
-        xlim=(0.0, 0.3))
+        f"(mode 0) and multiscale (mode 1) at q_int = {sci(Q_INT)}, gain switching (mode 2: the "
+        f"q_int = {sci(Q_TRACK)} design for {d['switch_time'] * 1e3:g} ms, then a "
+        f"{d['ramp_time'] * 1e3:g}-ms ramp to {sci(Q_INT)}) and integral reset (mode 3: the "
+        f"integral held at zero until |y - r| <= {d['reset_band']:g} x the step)")
     loads = _load(ctx, REMEDIES, name="alternatives_load",
                   title=f"Sec. III remedies: load step {LOAD:g} N at 50 ms while holding 1 mm "
                   "(from rest there, noise-free): all four modes have the same load rejection")
@@ -660,6 +682,7 @@ def _alternatives(ctx):
 
 def _load_after_step(ctx, labels, t_load=0.02):
     """The load step 20 ms after the 1-mm setpoint step, while mode 2 is on its tracking gains."""
+    sw, ramp = CONTROLLER_DEFAULTS["switch_time"], CONTROLLER_DEFAULTS["ramp_time"]
     runs = {label: sim(ctx, label, duration=0.3, loads=[(t_load, LOAD)]) for label in labels}
     # the load's effect: the difference from the same run without the load
     free = {label: sim(ctx, label, duration=0.3) for label in labels}
@@ -674,7 +697,9 @@ def _load_after_step(ctx, labels, t_load=0.02):
         f"Sec. III remedies: load step {LOAD:g} N 20 ms after the 1-mm setpoint step (noise-free), "
         "while gain switching is still on its weak tracking gains: the position with the load "
         "minus the position without it", "effect of the load on the position (µm)", t_load,
-        column="load_effect_m")
+        column="load_effect_m",
+        span=(sw, sw + ramp, f"mode 2: tracking gains ({sci(Q_TRACK)}) until {sw * 1e3:g} ms,\n"
+                             f"then the ramp to {sci(Q_INT)} (shaded) until {(sw + ramp) * 1e3:g} ms"))
     return out
 
 
@@ -718,6 +743,7 @@ experiment(
 ROBUSTNESS_FACTORS = (0.9, 1.0, 1.1)
 #: The linear time-invariant modes, whose sampled loop is analysed too.
 LTI_MODES = ("conventional", "multiscale")
+assert set(LTI_MODES) <= set(MODES)
 
 
 def _robustness(ctx):
@@ -753,7 +779,7 @@ def _robustness(ctx):
         worst = max(e["overshoot_pct"] for e in out[label].values())
         ax.set_title(f"{run.legend}: worst overshoot {worst:.1f} %", fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.set_xlim(0, 200)
+        ax.set_xlim(0, 120)
     for ax in axes[1]:
         ax.set_xlabel("time (ms)")
     for ax in axes[:, 0]:
@@ -764,8 +790,7 @@ def _robustness(ctx):
                "model (a21 by colour, b2 by line style)", title_fontsize=8)
     fig.suptitle("Robustness: 1-mm setpoint steps (noise-free) with the plant's a21 and b2 off by "
                  "+-10 % from the controller's model, the four modes at q_int = 1e12", fontsize=11)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    ctx.save(fig, "robustness", {"time_s": res["time"], **cols})
+    ctx.save(fig, "robustness", {"time_s": res["time"], **cols}, rect=(0, 0.1, 1, 1))
     return out
 
 
@@ -808,7 +833,7 @@ def run_paper(fmu_dir, out, only=None, progress=print, flavour="python", experim
     for name, exp in experiments.items():
         if only and name not in only:
             continue
-        progress(f"  {name}: {exp.title}")
+        progress(f"  {name}: {exp.title}.")
         summary[name] = exp.run(ctx)
     for name, exp in experiments.items():
         if name in summary and exp.publish is not None:

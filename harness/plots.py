@@ -61,8 +61,9 @@ def wrap_title(title, width=100):
                      for line in (textwrap.wrap(part, width, break_on_hyphens=False) or [""]))
 
 
-def save_figure(fig, path, dpi=120):
-    fig.tight_layout()
+def save_figure(fig, path, dpi=120, rect=(0, 0, 1, 1)):
+    """Lay the figure out (within ``rect`` of it: room left for a figure legend) and save it."""
+    fig.tight_layout(rect=rect)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
 
@@ -107,12 +108,13 @@ def draw_loads(axes, loads, factor, label_ax=None, unit=""):
             ax.axvline(at * factor, color="tab:red", lw=0.8, alpha=0.5)
         if label_ax is not None:
             label_ax.annotate(f"load step {value:g} {unit}".rstrip(), (at * factor, 0.5),
-                              xycoords=("data", "axes fraction"), xytext=(-3, 0),
+                              xycoords=("data", "axes fraction"), xytext=(3, 0),
                               textcoords="offset points", color="tab:red", fontsize=7,
-                              va="center", ha="right")
+                              va="center", ha="left")
 
 
-def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=None, units=None):
+def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=None, units=None,
+                   inset=None):
     """Tracked output, log tracking error, command and loads of one or more runs.
 
     ``runs``: ``[(label, result)]`` (results of :func:`harness.scenario.simulate`,
@@ -123,27 +125,37 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
     steps, marked on every panel; ``styles``: one dict of line properties per
     run; ``xlim``: ``(t0, t1)`` in seconds (default the whole run); ``units``:
     ``{"y": ..., "u": ..., "d": ...}`` (default the scalar loop's m, N, N; none
-    for a spec pair). The steady-state error of each segment between events
-    (mean of ``r - y`` over its last 10 %, as in the metrics tables) is written
-    at its end, in the run's colour.
+    for a spec pair); ``inset``: ``(t0, t1)`` in seconds, a zoom of the output
+    and command panels on that window (the transients of a long run).
+
+    The loads (``plant.d``, steps and random load alike) get their own axis when
+    they are not zero throughout. The steady-state error of each segment between
+    events (mean of ``r - y`` over its last 10 %, as ``steady_state_error_m`` of
+    the metrics tables) is marked by a bar and written at the segment's end, in
+    the run's colour.
     """
     first = runs[0][1]
     units = _units(first, units)
+    y_unit, u_unit, d_unit = units.get("y"), units.get("u"), units.get("d")
     t_first = np.asarray(first["time"], dtype=float)
     t0, t1 = xlim if xlim is not None else (float(t_first[0]), float(t_first[-1]))
     ft, tu = time_scale(t1)
     load_cols = _load_columns(first)
     n_rows = 4 if load_cols else 3
-    ratios = [3, 2.6, 1.8, 1.1][:n_rows]
     fig, axes = plt.subplots(n_rows, 1, figsize=(9.5, 3.2 + 2.1 * n_rows), sharex=True,
-                             gridspec_kw={"height_ratios": ratios})
+                             gridspec_kw={"height_ratios": [3, 2.6, 1.8, 1.1][:n_rows]})
     ax_y, ax_e, ax_u = axes[:3]
-    y_unit = units.get("y")
+    zoom_y = zoom_u = None
+    if inset is not None:
+        zoom_y = ax_y.inset_axes([0.2, 0.1, 0.4, 0.5])
+        zoom_u = ax_u.inset_axes([0.2, 0.3, 0.4, 0.62])
     f_big, u_big = length_scale(amplitude) if y_unit == "m" else (1.0, y_unit or "")
     floor = abs(amplitude) * 1e-9 or 1e-15
     r0 = _column(first, "loop.r")
-    ax_y.plot(t_first * ft, r0 * f_big, color="0.55", lw=1.0, drawstyle="steps-post",
-              label="setpoint r")
+    for ax in (ax_y, zoom_y):
+        if ax is not None:
+            ax.plot(t_first * ft, r0 * f_big, color="0.55", lw=1.0, drawstyle="steps-post",
+                    label="setpoint r" if ax is ax_y else None)
     segments = [(a, b) for a, b in _segments(t_first, r0, loads)
                 if t_first[b - 1] - t_first[a] >= 0.06 * (t1 - t0)
                 and t_first[a] >= t0 - 1e-12 and t_first[b - 1] <= t1 + 1e-12]
@@ -151,19 +163,23 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
     for i, (label, res) in enumerate(runs):
         style = {"color": f"C{i}", "ls": ("-", "--", "-.", ":")[i % 4]}
         style.update(styles[i] if styles else {})
-        t = np.asarray(res["time"], dtype=float) * ft
-        r, y = _column(res, "loop.r"), _column(res, "loop.y")
+        t_s = np.asarray(res["time"], dtype=float)
+        t = t_s * ft
+        r, y, u = _column(res, "loop.r"), _column(res, "loop.y"), _column(res, "loop.u")
         err = np.abs(y - r)
-        visible = err[np.isfinite(err) & (res["time"] >= t0 - 1e-12) & (res["time"] <= t1 + 1e-12)]
+        visible = err[np.isfinite(err) & (t_s >= t0 - 1e-12) & (t_s <= t1 + 1e-12)]
         e_max = max(e_max, float(np.max(visible, initial=floor)))
         e_low = min(e_low, float(np.percentile(visible, 1)) if visible.size else floor)
         ax_y.plot(t, y * f_big, lw=1.5, label=label, **style)
         ax_e.plot(t, np.maximum(err, floor), lw=1.1, **style)
-        ax_u.plot(t, _column(res, "loop.u"), lw=1.2, **style)
-        for k, (a, b) in enumerate(segments):
-            n = max(1, int(round(TAIL * (b - a))))
+        ax_u.plot(t, u, lw=1.2, **style)
+        if inset is not None:
+            zoom_y.plot(t, y * f_big, lw=1.2, **style)
+            zoom_u.plot(t, u, lw=1.0, **style)
+        for a, b in segments:
             if b > len(t):
                 continue
+            n = max(1, int(round(TAIL * (b - a))))
             e_ss = float(np.mean(r[b - n:b] - y[b - n:b]))
             level = max(abs(e_ss), floor)
             e_low = min(e_low, level)
@@ -173,22 +189,22 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
                           xytext=(-2, -3 - 9 * i), textcoords="offset points", ha="right", va="top",
                           fontsize=7, color=style["color"])
     for j, name in enumerate(load_cols):
-        d_label = name.split(".", 1)[1]
         drawn = []                            # the runs' loads, each distinct one drawn once
-        for res in runs:
-            res = res[1]
+        for _, res in runs:
             if name in res.columns and not any(np.array_equal(res[name], d) for _, d in drawn):
                 drawn.append((np.asarray(res["time"], dtype=float), np.asarray(res[name], dtype=float)))
         for k, (t, d) in enumerate(drawn):
             axes[3].plot(t * ft, d, lw=1.0, color=LOAD_COLORS[j % len(LOAD_COLORS)],
-                         label=d_label if k == 0 else None)
-        axes[3].set_ylabel(_with_unit("load d", units.get("d")), fontsize=9)
+                         label=name.split(".", 1)[1] if k == 0 else None)
+    if load_cols:
+        d_name = load_cols[0].split(".", 1)[1] if len(load_cols) == 1 else "d"
+        axes[3].set_ylabel(_with_unit(f"load {d_name}", d_unit), fontsize=9)
         if len(load_cols) > 1:
             axes[3].legend(fontsize=7, loc="upper left")
-    draw_loads(axes, loads, ft, label_ax=axes[3] if load_cols else ax_y, unit=units.get("d", ""))
+    draw_loads(axes, loads, ft, label_ax=axes[3] if load_cols else ax_y, unit=d_unit or "")
     ax_y.set_ylabel(_with_unit("tracked output y", u_big))
     ax_y.set_title(wrap_title(title), fontsize=10)
-    ax_y.legend(loc="best", fontsize=8)
+    ax_y.legend(loc="lower right" if inset is not None else "best", fontsize=8)
     ax_e.set_yscale("log")
     ax_e.set_ylim(max(floor, e_low) / 3, e_max * 4)
     ax_e.yaxis.set_major_locator(LogLocator(base=10, numticks=6))
@@ -198,9 +214,26 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
     ax_e.set_title("tracking error |y - r| (values below 1e-9 of the step drawn at that floor); "
                    "written: steady-state error r - y, mean over the last 10 % of each segment (bars)",
                    fontsize=8)
-    ax_u.set_ylabel(_with_unit("command u", units.get("u")))
+    ax_u.set_ylabel(_with_unit("command u", u_unit))
+    if not y_unit:                      # a spec pair's output of unknown unit: SI prefixes
+        ax_y.yaxis.set_major_formatter(EngFormatter())
     axes[-1].set_xlabel(f"time ({tu})")
     axes[-1].set_xlim(t0 * ft, t1 * ft)
     for ax in axes:
         ax.grid(True, alpha=0.3)
+    if inset is not None:
+        for ax in (zoom_y, zoom_u):
+            ax.set_xlim(inset[0] * ft, inset[1] * ft)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+            ax.set_facecolor("white")
+        for ax in (zoom_y, zoom_u):
+            ax.text(0.98, 0.04 if ax is zoom_y else 0.92, f"zoom: {inset[0] * ft:g} to "
+                    f"{inset[1] * ft:g} {tu}", transform=ax.transAxes, ha="right",
+                    va="bottom" if ax is zoom_y else "top", fontsize=7, color="0.3")
+        window = (t_first >= inset[0] - 1e-12) & (t_first <= inset[1] + 1e-12)
+        lo = min(float(np.min(_column(res, "loop.u")[window])) for _, res in runs)
+        hi = max(float(np.max(_column(res, "loop.u")[window])) for _, res in runs)
+        pad = 0.05 * (hi - lo or 1.0)
+        zoom_u.set_ylim(lo - pad, hi + pad)
     save_figure(fig, path)

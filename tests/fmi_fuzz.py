@@ -28,9 +28,28 @@ Four parts, usable as a library (``tests/test_fmi_fuzz.py``) and as this command
   kind of mismatch; the first few mismatches in full; exit status 1 if any count is
   non-zero.
 
-The judge's table (:data:`ALLOWED`) and rules follow the contract written in the
-brief of this test (README of the FMUs); where the contract is silent, the FMI 2.0
-standard decides (for instance: any fmi2Error puts the instance in the error state).
+How the judge encodes the contract: :data:`ALLOWED` maps each function to the states in
+which it is legal (outside them: fmi2Error, a log message naming the function and the
+state, and the error state); the per-function ``Judge._x_<Function>`` methods then decide
+argument errors (value references, causality, communication point, step size, NULL FMU
+states, foreign or tampered serialized states), refusals by the model (invalid
+parameters, h / Ts > 1e6, non-finite inputs, plant state overflow, predicted with the
+exact ZOH of the plant), and the next state. Any fmi2Error puts the instance in the
+error state (FMI 2.0, 2.1.3); a NULL component is always fmi2Error. Besides statuses the
+judge keeps what is known of every value (set, start, or seen since the last change, per
+"epoch"; FMU state snapshots share their epoch), so a value that changes without cause,
+a restored state whose outputs differ, or a start value not restored by fmi2Reset is a
+mismatch. Where the outcome depends on what cannot be predicted (inputs of 1e308, a
+state near overflow) the judge accepts fmi2Error, or fmi2OK with finite outputs. After a
+mismatch with side effects it stops judging that instance until fmi2Reset,
+fmi2SetFMUstate of a known state, or fmi2FreeInstance.
+
+Mismatch categories: crashes, hangs, illegal calls accepted (fmi2Error or NULL
+expected, something else returned), legal calls refused (fmi2OK or non-NULL expected,
+fmi2Error or NULL returned), NaN/inf returned with fmi2OK (except a non-finite value the
+sequence itself set), wrong statuses (the rest, fmi2Fatal included), wrong values, missing
+log messages, runner errors (bugs of this file). Counted at most once per call and
+category.
 """
 
 import ctypes
@@ -334,12 +353,18 @@ class Child:
     def do_SerializeFMUstate(self, call):
         p = self.slots.get(call["slot"])
         n = max(0, self.sizes.get(call["slot"], 0) - int(call.get("shrink", 0)))
-        buf = self._keep(ctypes.create_string_buffer(n + 1))
+        guard = 256                           # bytes behind the buffer, to see writes past its end
+        buf = self._keep(ctypes.create_string_buffer(n + guard))
+        ctypes.memset(buf, 0xA5, n + guard)
         st = self.f["fmi2SerializeFMUstate"](self.comp_for(call), None if p is None else p.value,
                                              _addr(buf), n)
+        tail = buf.raw[n:n + guard]
+        past = max((j + 1 for j, b in enumerate(tail) if b != 0xA5), default=0)
         data = buf.raw[:n] if st in (OK, WARNING) else None
         self.blobs[call["blob"]] = data
         out = {"st": st, "len": n}
+        if past:
+            out["overflow"] = past
         if data is not None:
             out["head"] = data[:48].hex()
             if call.get("emit"):
@@ -603,6 +628,8 @@ CATEGORIES = (CRASHES, HANGS, ILLEGAL_ACCEPTED, LEGAL_REFUSED, NONFINITE, WRONG_
 
 
 def sname(st):
+    if st is None:
+        return "(no status)"
     return STATUS_NAMES.get(st, str(st)) if isinstance(st, int) else str(st)
 
 
@@ -1176,9 +1203,6 @@ class Judge:
             return either("state near overflow", [float(v) for v in xn])
         return self._ok(self._stepped(t, h, [float(v) for v in xn]))
 
-    def _x_CancelStep(self, call):          # never reached: ALLOWED is empty
-        return self._err("illegal", "fmi2CancelStep outside stepInProgress", log="illegal")
-
     def _status(self, call, supported):
         kind = int(call["kind"])
         if kind == supported[0]:
@@ -1228,6 +1252,9 @@ class Judge:
         else:
             self._follow_unchecked(call, res, actual)
         out += self._slot_bookkeeping(call, exp, res, actual, matched)
+        if res.get("overflow"):
+            out.append((WRONG_VALUE, f"fmi2SerializeFMUstate wrote at least {res['overflow']} byte(s) "
+                        f"past the end of the {res.get('len')}-byte buffer it was given"))
         return out
 
     def _slot_bookkeeping(self, call, exp, res, actual, matched):
@@ -2173,8 +2200,7 @@ def show_trace(fmu, seq, run, out=sys.stdout):
             break
         res = run.results[i]
         probs = judge.advance(call, exp, res)
-        expected = "unchecked" if not exp.checked else "/".join(
-            sname(s) if isinstance(s, int) else str(s) for s in exp.statuses)
+        expected = "unchecked" if not exp.checked else "/".join(sname(s) for s in exp.statuses)
         got = sname(Judge._actual(call["f"], res))
         extra = ""
         if "values" in res:

@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 import oracle
-from harness.analysis import loops, margins, read_design
+from harness.analysis import loops, margins, nyquist_contour, read_design
+from harness.experiments import Claim, Experiment
+from harness.paper import EXPERIMENTS, RUNS, run_paper
+from harness.plots import eng, time_scale
+from harness.report import claims
+from harness.scenario import MODES
 
 pytestmark = pytest.mark.fmu
 
@@ -23,13 +28,94 @@ def paper(fmu_dir, tmp_path_factory):
     return out, json.loads((out / "summary.json").read_text())
 
 
+FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise", "alternatives_step",
+           "alternatives_load", "alternatives_load_after_step", "robustness")
+
+
 def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
     out, _ = paper
-    for name in ("fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise", "alternatives_step",
-                 "alternatives_load", "alternatives_load_after_step", "robustness"):
+    for name in FIGURES:
         assert (out / f"{name}.png").stat().st_size > 20000, name
         assert (out / f"{name}.csv").stat().st_size > 1000, name
         assert f"]({name}.png)" in (out / "report.md").read_text()
+
+
+def test_every_experiment_is_one_object_with_its_claims_and_figures():
+    """An experiment carries its run, its claims (paper's value, verdict) and its figures."""
+    assert list(EXPERIMENTS) == ["fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise",
+                                 "alternatives", "robustness"]
+    figures = []
+    for name, exp in EXPERIMENTS.items():
+        assert isinstance(exp, Experiment) and exp.name == name and exp.title and callable(exp.run)
+        assert exp.claims and exp.figures, name
+        for c in exp.claims:
+            assert isinstance(c, Claim) and c.where and c.claim and c.paper and callable(c.judge)
+        figures += [stem for stem, heading in exp.figures if heading]
+    assert tuple(figures) == FIGURES
+    # one table of the compared runs: every mode a controller mode, every style distinct
+    assert {r.mode for r in RUNS.values()} == set(MODES)
+    assert len({(r.color, str(r.ls)) for r in RUNS.values()}) == len(RUNS)
+
+
+def test_the_report_rows_are_the_experiments_claims(paper):
+    out, s = paper
+    rows = claims(s)
+    expected = []
+    for name, exp in EXPERIMENTS.items():
+        for c in exp.claims:
+            judged = c.judge(s[name])
+            if judged is not None:
+                expected.append((c.where, c.claim, c.paper, *judged))
+    assert rows == expected and len(rows) == 17
+    report = (out / "report.md").read_text()
+    for row in rows:
+        assert "| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" in report
+
+
+def test_adding_an_experiment_is_adding_one_object(fmu_dir, tmp_path):
+    """A new Experiment alone gives its run, its summary entry, its report row and its figure."""
+    def run(ctx):
+        res = ctx.sim(duration=0.02)
+        from harness.plots import plt
+        fig, ax = plt.subplots()
+        ax.plot(res["time"], res["loop.y"])
+        ctx.save(fig, "extra_fig", {"time_s": res["time"], "y_m": res["loop.y"]})
+        return {"final_m": float(res["loop.y"][-1])}
+
+    extra = Experiment(
+        name="extra", title="a 20-ms step", run=run, figures=(("extra_fig", "Extra: a short step"),),
+        claims=(Claim("Sec. X", "the output moves", "> 0", lambda f: (f"{f['final_m']:.2e} m",
+                                                                       "reproduced" if f["final_m"] > 0
+                                                                       else "not reproduced")),
+                Claim("Sec. X", "a row left out", "-", lambda f: None)))
+    s = run_paper(fmu_dir, tmp_path, only=["extra"], progress=lambda _: None,
+                  experiments={**EXPERIMENTS, "extra": extra})
+    assert list(s) == ["extra"] and s["extra"]["final_m"] > 0
+    assert json.loads((tmp_path / "summary.json").read_text()) == s
+    report = (tmp_path / "report.md").read_text()
+    assert "| Sec. X | the output moves | > 0 |" in report and "a row left out" not in report
+    assert "![Extra: a short step](extra_fig.png)" in report
+    assert (tmp_path / "extra_fig.png").is_file() and (tmp_path / "extra_fig.csv").is_file()
+    assert "fig2.png" not in report
+
+
+def test_the_nyquist_contour_is_closed_and_encircles_once(fmu_dir):
+    """Fig. 5's curve: negative frequencies, the half circle round the integrator, positive ones."""
+    for label, L in loops(read_design(fmu_dir / "MultiscaleController.fmu")).items():
+        c = nyquist_contour(L)
+        assert list(np.unique(c["part"])) == [-1, 0, 1]
+        z = c["L"]
+        winding = np.diff(np.unwrap(np.angle(1 + z)))
+        assert round(float(winding.sum()) / (2 * np.pi)) == 1, label
+        assert np.allclose(z[c["part"] < 0][::-1], np.conj(z[c["part"] > 0]))
+        assert np.min(z[c["part"] == 0].real) < -1e4             # the arc at infinity, on the left
+
+
+def test_figure_helpers():
+    assert eng(-1.7528e-8, "m") == "-17.5 nm" and eng(6.14e-11, "m") == "61.4 pm"
+    assert eng(1e-3, "m") == "1 mm" and eng(0.2, "N") == "200 mN"
+    assert time_scale(0.3) == (1e3, "ms") and time_scale(1.0) == (1e3, "ms")
+    assert time_scale(2.0) == (1.0, "s")
 
 
 def test_summary_has_the_documented_keys(paper):

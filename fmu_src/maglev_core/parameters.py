@@ -63,7 +63,9 @@ def _values(iface, params):
         for name, value in params.items():
             values[iface.index[name]] = value
         return values
-    return list(params)
+    # values by value reference (an FMU's block of doubles): Integers back to int
+    return [int(v) if var.type == "Integer" and float(v).is_integer() else v
+            for v, var in zip(params, iface.variables)]
 
 
 def _check_finite(iface, values):

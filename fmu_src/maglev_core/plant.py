@@ -133,7 +133,7 @@ class PlantStepper:
         self.A, self.B = check_plant(A, B)
         self.n, self.r = self.B.shape
         self.x0 = as_matrix("x0", x0, (self.n, 1)).ravel()
-        self._cache = {}
+        self._cache, self._anchors = {}, {}
         self._h = self._rows_h = None      # the latest step size and its rows
         self.reset()
 
@@ -142,15 +142,50 @@ class PlantStepper:
         self.x = [float(v) for v in self.x0]
 
     def rows(self, h):
-        """Rows of ``[Ad(h) | Bd(h)]`` as tuples of floats, computed once per ``h``."""
+        """Rows of ``[Ad(h) | Bd(h)]`` as tuples of floats, computed once per ``h``.
+
+        A host that passes ``h = t(n+1) - t(n)`` gives step sizes that differ
+        in their last bits, and a jittered step differs from the last one by
+        a little: a step within 1 % of a cached ``h0`` is composed from it
+        exactly, ``Ad(h) = E Ad(h0)`` and ``Bd(h) = E Bd(h0) + Bd(d)`` with
+        ``d = h - h0``, ``E = exp(A d)`` and ``Bd(d)`` from their Taylor series
+        (as many terms as bring the remainder below rounding), instead of a
+        new matrix exponential.
+        """
         rows = self._cache.get(h)
         if rows is None:
-            Ad, Bd = zoh(self.A, self.B, h)
-            rows = tuple(tuple(row) for row in np.hstack([Ad, Bd]).tolist())
+            near = min(self._anchors, key=lambda h0: abs(h - h0), default=None)
+            if near is not None and abs(h - near) <= 1e-2 * near:
+                rows = self._composed(near, h - near)
+            else:
+                Ad, Bd = zoh(self.A, self.B, h)
+                rows = tuple(tuple(row) for row in np.hstack([Ad, Bd]).tolist())
+                if len(self._anchors) >= self.CACHE_SIZE:
+                    del self._anchors[next(iter(self._anchors))]
+                self._anchors[h] = rows       # composed steps start only from exponentials
             if len(self._cache) >= self.CACHE_SIZE:
                 del self._cache[next(iter(self._cache))]
             self._cache[h] = rows
         return rows
+
+    def _composed(self, h0, d):
+        """Rows for the step ``h0 + d`` from those of ``h0`` (see :meth:`rows`)."""
+        n = self.n
+        M0 = np.array(self._anchors[h0])
+        Ad0, Bd0 = M0[:, :n], M0[:, n:]
+        X = self.A * d
+        norm = np.abs(X).sum(axis=0).max()
+        term = np.eye(n)                  # (A d)^k / k!
+        E, F = np.eye(n), np.eye(n)       # F = sum (A d)^k / (k+1)!: Bd(d) = F B d
+        k = 0
+        while True:
+            k += 1
+            term = term @ X / k
+            E = E + term
+            F = F + term / (k + 1)
+            if norm ** (k + 1) / math.factorial(k + 1) < 1e-18 or k >= 30:
+                break
+        return tuple(tuple(row) for row in np.hstack([E @ Ad0, E @ Bd0 + F @ self.B * d]).tolist())
 
     def step(self, u, h):
         """Advance by ``h`` with the input vector ``u`` (length r, u + d) held.

@@ -48,12 +48,18 @@
  *     resources folder (pythonfmu dereferences a null class otherwise). The
  *     FMU state carries the machine state: the shim wraps pythonfmu's state
  *     object, and its serialized form has a header of its own.
+ *  8. Speed. The slave announces its block of values (one log line the shim
+ *     keeps): fmi2GetReal and fmi2SetReal of inputs are then served from it
+ *     with no call into Python. A host thread that is not Python's keeps one
+ *     Python thread state (pin_thread) instead of one made and destroyed by
+ *     pythonfmu in every call.
  *
  * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code -I../native fmi2_shim.c -ldl -lpthread
  */
 #define _GNU_SOURCE
 #include <ctype.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <dlfcn.h>
 #include <pthread.h>
 #include <stdio.h>
@@ -92,6 +98,29 @@ static struct {
 } inner;
 
 static pthread_mutex_t inner_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* A host thread that is not Python's (a C host, an engine's worker threads): pythonfmu
+ * makes a Python thread state for it at the start of every call and destroys it at the
+ * end (PyGILState_Ensure/Release), which costs more than the call itself. The shim keeps
+ * one per such thread: Ensure once, then release the GIL but keep the state (SaveThread),
+ * so pythonfmu's Ensure/Release pairs only take and give the GIL. */
+static struct {
+    void *(*this_thread_state)(void);
+    int (*ensure)(void);
+    void *(*save_thread)(void);
+    int (*is_initialized)(void);
+} py;
+static __thread int thread_pinned;
+
+static void pin_thread(void)
+{
+    if (thread_pinned || !py.ensure) return;
+    if (!py.is_initialized()) return;          /* pythonfmu starts it in fmi2Instantiate */
+    thread_pinned = 1;
+    if (py.this_thread_state()) return;        /* a Python thread: nothing to keep */
+    py.ensure();
+    py.save_thread();
+}
 
 static void finalize_inner(void)
 {
@@ -188,6 +217,11 @@ static int load_inner(const char *resources, char *why, size_t len)
     FMI2_INNER_FUNCTIONS(X)
 #undef X
     inner.finalize = (void (*)(void))dlsym(inner.handle, "finalizePythonInterpreter");
+    py.this_thread_state = (void *(*)(void))dlsym(RTLD_DEFAULT, "PyGILState_GetThisThreadState");
+    py.ensure = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    py.save_thread = (void *(*)(void))dlsym(RTLD_DEFAULT, "PyEval_SaveThread");
+    py.is_initialized = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    if (!py.this_thread_state || !py.save_thread || !py.is_initialized) py.ensure = NULL;
     {
         int (*is_initialized)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
         inner.python_host = is_initialized && is_initialized();
@@ -213,7 +247,38 @@ typedef struct {
     int machine;                      /* the FMI state (fmi2_states.h) */
     double t_next;                    /* the communication point reached */
     char failure[600];                /* the latest error message: why it is in the error state */
+    double *values;                   /* the slave's block of values (its announcement), or NULL */
+    size_t n_values;
+    char *kinds;                      /* per value reference: i, p, o, c (Reals) or n */
 } Shim;
+
+#define VALUES_ANNOUNCEMENT "\x02shim-values "
+
+/* The slave's announcement of its block of values: "\x02shim-values <address> <n> <kinds>". */
+static void take_values(Shim *s, const char *message)
+{
+    unsigned long long address = 0;
+    size_t n = 0;
+    int used = 0;
+    const char *kinds;
+    if (sscanf(message + strlen(VALUES_ANNOUNCEMENT), "%llu %zu %n", &address, &n, &used) < 2 ||
+        !address || n == 0 || n > 1000000)
+        return;
+    kinds = message + strlen(VALUES_ANNOUNCEMENT) + used;
+    if (strlen(kinds) != n || strspn(kinds, "ipocn") != n) return;
+    free(s->kinds);
+    s->kinds = strdup(kinds);
+    s->values = s->kinds ? (double *)(uintptr_t)address : NULL;
+    s->n_values = s->kinds ? n : 0;
+}
+
+static void forget_values(Shim *s)
+{
+    free(s->kinds);
+    s->kinds = NULL;
+    s->values = NULL;
+    s->n_values = 0;
+}
 
 /* pythonfmu's FMU state with the machine state it was taken in. */
 typedef struct {
@@ -246,6 +311,10 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Statu
                         fmi2String category, fmi2String message, ...)
 {
     Shim *s = (Shim *)env;
+    if (status == fmi2OK && message && strncmp(message, VALUES_ANNOUNCEMENT, strlen(VALUES_ANNOUNCEMENT)) == 0) {
+        take_values(s, message);      /* the shim's own: not the importer's */
+        return;
+    }
     if (status > s->worst) s->worst = status;
     if (status >= fmi2Error && message) snprintf(s->failure, sizeof s->failure, "%s", message);
     if (s->host.logger && (s->loggingOn || status >= fmi2Warning))
@@ -342,6 +411,7 @@ static char *resource_folder(const char *uri)
 #define BEGIN(function)                                                   \
     if (!c) return fmi2Error;                                             \
     if (!allowed(S(c), #function, MASK_##function)) return fmi2Error;     \
+    pin_thread();                                                         \
     S(c)->worst = fmi2OK
 #define FORWARD(function, call) do { BEGIN(function); return settle(S(c), inner.call); } while (0)
 
@@ -441,6 +511,7 @@ void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
     inner.fmi2FreeInstance(S(c)->c);
+    forget_values(S(c));
     free(S(c)->name);
     free(c);
     release_inner();
@@ -493,6 +564,7 @@ fmi2Status fmi2Reset(fmi2Component c)
 {
     fmi2Status status;
     BEGIN(fmi2Reset);
+    forget_values(S(c));              /* pythonfmu makes a new slave: it announces its block anew */
     status = settle(S(c), inner.fmi2Reset(S(c)->c));
     if (status <= fmi2Warning) {
         S(c)->machine = ST_INSTANTIATED;
@@ -505,8 +577,34 @@ fmi2Status fmi2Reset(fmi2Component c)
 #define NULL_ARRAYS(function, n, a, b)                                                        \
     if ((n) && (!(a) || !(b))) return refuse(S(c), #function ": NULL arrays for %zu values", (size_t)(n))
 
+/* The fast path: Reals read from (and inputs written into) the slave's block, no call into
+ * Python; anything else (another type, a refusal to explain) goes to the slave. */
+static int all_in_block(const Shim *s, const fmi2ValueReference vr[], size_t n, int writing)
+{
+    size_t k;
+    if (!s->values) return 0;
+    for (k = 0; k < n; ++k) {
+        char kind;
+        if (vr[k] >= s->n_values) return 0;
+        kind = s->kinds[vr[k]];
+        if (kind == 'n') return 0;
+        if (writing && !(kind == 'i' || (kind == 'p' && (s->machine & (ST_INSTANTIATED | ST_INIT_MODE)))))
+            return 0;
+    }
+    return 1;
+}
+
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
-{ BEGIN(fmi2GetReal); NULL_ARRAYS(fmi2GetReal, n, vr, v); return settle(S(c), inner.fmi2GetReal(S(c)->c, vr, n, v)); }
+{
+    size_t k;
+    BEGIN(fmi2GetReal);
+    NULL_ARRAYS(fmi2GetReal, n, vr, v);
+    if (all_in_block(S(c), vr, n, 0)) {
+        for (k = 0; k < n; ++k) v[k] = S(c)->values[vr[k]];
+        return fmi2OK;
+    }
+    return settle(S(c), inner.fmi2GetReal(S(c)->c, vr, n, v));
+}
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
 { BEGIN(fmi2GetInteger); NULL_ARRAYS(fmi2GetInteger, n, vr, v); return settle(S(c), inner.fmi2GetInteger(S(c)->c, vr, n, v)); }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
@@ -514,7 +612,16 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 { BEGIN(fmi2GetString); NULL_ARRAYS(fmi2GetString, n, vr, v); return settle(S(c), inner.fmi2GetString(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
-{ BEGIN(fmi2SetReal); NULL_ARRAYS(fmi2SetReal, n, vr, v); return settle(S(c), inner.fmi2SetReal(S(c)->c, vr, n, v)); }
+{
+    size_t k;
+    BEGIN(fmi2SetReal);
+    NULL_ARRAYS(fmi2SetReal, n, vr, v);
+    if (all_in_block(S(c), vr, n, 1)) {
+        for (k = 0; k < n; ++k) S(c)->values[vr[k]] = v[k];
+        return fmi2OK;
+    }
+    return settle(S(c), inner.fmi2SetReal(S(c)->c, vr, n, v));
+}
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[])
 { BEGIN(fmi2SetInteger); NULL_ARRAYS(fmi2SetInteger, n, vr, v); return settle(S(c), inner.fmi2SetInteger(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])

@@ -1,0 +1,65 @@
+/*
+ * The harness's stepping loop in C: harness/master.py's Algorithm.steps, call for
+ * call, without the Python interpreter between the FMI calls. Compiled on first
+ * use (harness/fastloop.py); the Python loop is used where no compiler is found.
+ *
+ * For each communication step k and each FMU in Gauss-Seidel order: the source
+ * samples and the connected outputs are put into the FMU's input row, then
+ * fmi2SetReal, fmi2DoStep(t0 + k h, h), fmi2GetReal into the next output row.
+ * The rows are those of ring buffers of `rows` rows (row = k mod rows).
+ */
+#include <stddef.h>
+
+typedef int (*SetReal)(void *c, const unsigned *vr, size_t n, const double *v);
+typedef int (*DoStep)(void *c, double t, double h, int no_set_prior);
+typedef int (*GetReal)(void *c, const unsigned *vr, size_t n, double *v);
+
+typedef struct {
+    void *component;
+    SetReal set_real;
+    DoStep do_step;
+    GetReal get_real;
+    const unsigned *in_vrs;
+    const unsigned *out_vrs;
+    double *in_rows;                 /* rows x n_in */
+    double *out_rows;                /* rows x n_out */
+    int n_in, n_out;
+    int n_links;
+    const int *link_col;             /* input column fed by a connection */
+    const int *link_port;            /* the source FMU (index into the ports) */
+    const int *link_scol;            /* its output column */
+    const int *link_same;            /* 1: this step's output (Gauss-Seidel, earlier FMU) */
+    int n_sources;
+    const int *source_col;           /* input column fed by a source */
+    const double *const *source;     /* its samples, one per step */
+} Port;
+
+/* Steps k_from .. k_to - 1. Returns -1, or the step k of a failed call with *which =
+ * 3 * port + (0 fmi2SetReal, 1 fmi2DoStep, 2 fmi2GetReal) and *status its status. */
+long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k_to, long long rows,
+                         double t0, double h, int *which, int *status)
+{
+    long long k;
+    int i, j, s;
+    for (k = k_from; k < k_to; ++k) {
+        double t = t0 + (double)k * h;
+        long long row = k % rows, next = (k + 1) % rows;
+        for (i = 0; i < n_ports; ++i) {
+            Port *p = &ports[i];
+            double *in = p->in_rows + row * p->n_in;
+            for (j = 0; j < p->n_sources; ++j) in[p->source_col[j]] = p->source[j][k];
+            for (j = 0; j < p->n_links; ++j) {
+                const Port *src = &ports[p->link_port[j]];
+                in[p->link_col[j]] = src->out_rows[(p->link_same[j] ? next : row) * src->n_out
+                                                   + p->link_scol[j]];
+            }
+            s = p->set_real(p->component, p->in_vrs, (size_t)p->n_in, in);
+            if (s > 1) { *which = 3 * i; *status = s; return k; }
+            s = p->do_step(p->component, t, h, 1);
+            if (s > 1) { *which = 3 * i + 1; *status = s; return k; }
+            s = p->get_real(p->component, p->out_vrs, (size_t)p->n_out, p->out_rows + next * p->n_out);
+            if (s > 1) { *which = 3 * i + 2; *status = s; return k; }
+        }
+    }
+    return -1;
+}

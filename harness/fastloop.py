@@ -1,0 +1,105 @@
+"""The stepping loop in C (harness/fastloop.c), compiled on first use with the C compiler.
+
+The FMI calls of a communication step cost about 0.1 us each in C; through
+ctypes from a Python loop about 0.5 us, which dominates the native FMUs'
+step. :func:`loop` returns the compiled function, or None where there is no
+compiler (then :class:`harness.master.Algorithm` steps in Python, the same
+calls in the same order). ``MULTISCALE_FASTLOOP=0`` in the environment keeps
+the Python loop.
+"""
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+__all__ = ["loop", "Port", "ports_of"]
+
+SOURCE = Path(__file__).resolve().parent / "fastloop.c"
+_P = ctypes.POINTER
+_LOOP = []
+
+
+class Port(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p),
+                ("do_step", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
+                ("in_vrs", _P(ctypes.c_uint)), ("out_vrs", _P(ctypes.c_uint)),
+                ("in_rows", _P(ctypes.c_double)), ("out_rows", _P(ctypes.c_double)),
+                ("n_in", ctypes.c_int), ("n_out", ctypes.c_int),
+                ("n_links", ctypes.c_int), ("link_col", _P(ctypes.c_int)),
+                ("link_port", _P(ctypes.c_int)), ("link_scol", _P(ctypes.c_int)),
+                ("link_same", _P(ctypes.c_int)),
+                ("n_sources", ctypes.c_int), ("source_col", _P(ctypes.c_int)),
+                ("source", _P(_P(ctypes.c_double)))]
+
+
+def _build():
+    if os.environ.get("MULTISCALE_FASTLOOP") == "0":
+        return None
+    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if compiler is None:
+        return None
+    text = SOURCE.read_bytes()
+    folder = Path(tempfile.gettempdir()) / f"multiscale-fmu-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    library = folder / f"fastloop-{hashlib.sha1(text).hexdigest()[:12]}.so"
+    if not library.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        partial = folder / f".{library.name}.{os.getpid()}"
+        proc = subprocess.run([compiler, "-shared", "-fPIC", "-O2", str(SOURCE), "-o", str(partial)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            return None
+        os.replace(partial, library)
+    lib = ctypes.CDLL(str(library))
+    fn = lib.fastloop_steps
+    fn.restype = ctypes.c_longlong
+    fn.argtypes = [_P(Port), ctypes.c_int, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
+                   ctypes.c_double, ctypes.c_double, _P(ctypes.c_int), _P(ctypes.c_int)]
+    return fn
+
+
+def loop():
+    """The compiled ``fastloop_steps``, or None (no compiler, or switched off)."""
+    if not _LOOP:
+        try:
+            _LOOP.append(_build())
+        except OSError:
+            _LOOP.append(None)
+    return _LOOP[0]
+
+
+def ports_of(algorithm):
+    """The C description of an :class:`harness.master.Algorithm`'s FMUs (kept alive with it)."""
+    seq = algorithm.sequence
+    index = {id(p): i for i, p in enumerate(seq)}
+    keep = []
+
+    def ints(values):
+        arr = (ctypes.c_int * max(1, len(values)))(*values)
+        keep.append(arr)
+        return arr
+
+    ports = (Port * len(seq))()
+    for port, p in zip(ports, seq):
+        component, set_real, do_step, get_real = p.fmu.raw_addresses()
+        port.component, port.set_real, port.do_step, port.get_real = component, set_real, do_step, get_real
+        port.in_vrs, port.out_vrs = p.in_vrs, p.out_vrs
+        port.in_rows = ctypes.cast(p.in_flat, _P(ctypes.c_double))
+        port.out_rows = ctypes.cast(p.out_flat, _P(ctypes.c_double))
+        port.n_in, port.n_out = p.n_in, p.n_out
+        port.n_links = len(p.links)
+        port.link_col = ints([col for col, _, _, _ in p.links])
+        port.link_port = ints([index[id(src)] for _, src, _, _ in p.links])
+        port.link_scol = ints([scol for _, _, scol, _ in p.links])
+        port.link_same = ints([int(same) for _, _, _, same in p.links])
+        sources = [(col, values) for col, q, values in algorithm.sources if q is p]
+        port.n_sources = len(sources)
+        port.source_col = ints([col for col, _ in sources])
+        arrays = (_P(ctypes.c_double) * max(1, len(sources)))(
+            *[values.ctypes.data_as(_P(ctypes.c_double)) for _, values in sources])
+        keep.append(arrays)
+        port.source = ctypes.cast(arrays, _P(_P(ctypes.c_double)))
+    return ports, keep
