@@ -76,8 +76,9 @@ class TableSlave(Fmi2Slave):
         super().__init__(**kwargs)
         iface = self.INTERFACE
         self.failure = None
-        self.t_next = None
+        self.t_next = 0.0             # the start time: fmi2SetupExperiment's, or 0
         self.initialized = False
+        self.in_initialization = False
         if any(v.type == "String" for v in iface.variables):
             raise TypeError("the slaves keep their values as doubles: no String variables")
         # every value as a double, in one block the binary shim reads and writes directly
@@ -128,6 +129,13 @@ class TableSlave(Fmi2Slave):
             bad = next(vr for vr in vrs if vr not in self._reals)
             self.refuse(f"fmi2GetReal: {bad} is not the value reference of a Real")
             return [0.0] * len(vrs)
+        if self.in_initialization and not self._computed.isdisjoint(vrs):
+            try:
+                self._initialize(commit=False)   # the initial unknowns from the current parameters
+            except Exception as exc:  # an escaping exception would be fmi2Fatal
+                self.refuse(f"fmi2GetReal: the initial outputs and calculated parameters cannot be "
+                            f"computed from the current parameters: {exc}")
+                return [0.0] * len(vrs)
         values = self.values
         return [values[vr] for vr in vrs]
 
@@ -193,7 +201,8 @@ class TableSlave(Fmi2Slave):
         values = [int(v) if var.type in ("Integer", "Boolean") else v
                   for v, var in zip(self.values, self.INTERFACE.variables)]
         return {"values": values, "failure": self.failure, "t_next": self.t_next,
-                "initialized": self.initialized, "internal": self.internal_state()}
+                "initialized": self.initialized, "in_initialization": self.in_initialization,
+                "internal": self.internal_state()}
 
     def _set_fmu_state(self, state):
         try:
@@ -209,7 +218,7 @@ class TableSlave(Fmi2Slave):
 
     def _checked_state(self, state):
         """The attributes a state sets, each checked (nothing is set before all are valid)."""
-        keys = {"values", "failure", "t_next", "initialized", "internal"}
+        keys = {"values", "failure", "t_next", "initialized", "in_initialization", "internal"}
         if not isinstance(state, dict) or set(state) != keys:
             raise ValueError(f"expected the keys {sorted(keys)}")
         values, variables = state["values"], self.INTERFACE.variables
@@ -220,13 +229,15 @@ class TableSlave(Fmi2Slave):
             if isinstance(value, bool) or not isinstance(value, kinds):
                 raise ValueError(f"{var.name}: not a {var.type}")
         t_next, failure, initialized = state["t_next"], state["failure"], state["initialized"]
-        if not (t_next is None or (isinstance(t_next, (int, float)) and math.isfinite(t_next))):
+        if not (isinstance(t_next, (int, float)) and not isinstance(t_next, bool) and math.isfinite(t_next)):
             raise ValueError("t_next: not a finite time")
-        if not (failure is None or isinstance(failure, str)) or not isinstance(initialized, bool):
+        if not (failure is None or isinstance(failure, str)) or not isinstance(initialized, bool) \
+                or not isinstance(state["in_initialization"], bool):
             raise ValueError("failure or initialized: of the wrong type")
         if initialized == (state["internal"] is None):
             raise ValueError("internal: does not match initialized")
         return dict(values=list(values), failure=failure, t_next=t_next, initialized=initialized,
+                    in_initialization=state["in_initialization"],
                     **self.checked_internal(list(values), state["internal"]))
 
     @classmethod
@@ -287,9 +298,7 @@ class TableSlave(Fmi2Slave):
             raise ValueError(f"expected a finite currentCommunicationPoint, got {t!r}")
         if not 0.0 < h < math.inf:
             raise ValueError(f"expected communicationStepSize > 0, got {h!r}")
-        if self.t_next is None:
-            self.t_next = t
-        elif abs(t - self.t_next) > 1e-9 * (h + abs(t)):
+        if abs(t - self.t_next) > 1e-9 * (h + abs(t)):
             raise ValueError(f"expected currentCommunicationPoint = {self.t_next!r}, "
                              f"got {t!r}")
 
@@ -304,7 +313,11 @@ class TableSlave(Fmi2Slave):
     def _step(self, t, h):
         raise NotImplementedError
 
+    def enter_initialization_mode(self):
+        self.in_initialization = True
+
     def exit_initialization_mode(self):
+        self.in_initialization = False
         try:
             self._initialize()
             self.initialized = True
@@ -312,7 +325,9 @@ class TableSlave(Fmi2Slave):
             self.fail(f"invalid parameter: {exc}")
             self.initialized = False
 
-    def _initialize(self):
+    def _initialize(self, commit=True):
+        """Design (or build) from the parameters, set the outputs and calculated parameters;
+        ``commit`` False: only those values (a preview in initialization mode)."""
         raise NotImplementedError
 
     def _inputs(self, vrs, names):
@@ -338,13 +353,14 @@ class ControllerSlave(TableSlave):
         self._calculated = [(vr, v.targets[0]) for vr, v in enumerate(iface.variables)
                             if v.causality == "calculatedParameter"]
 
-    def _initialize(self):
-        self.law, design = build_controller(self.INTERFACE, self.values)
+    def _initialize(self, commit=True):
+        law, design = build_controller(self.INTERFACE, self.values)
         gains = {"K_C": design.K_C, "K_I": design.K_I, "N_x": design.N_x, "N_u": design.N_u}
         for vr, (key, i, j) in self._calculated:
             self.values[vr] = float(gains[key][i, j])
-        self.clock = SampleClock(self.t_next or 0.0, self.law.Ts)
-        self._outputs()
+        self._outputs(law)
+        if commit:
+            self.law, self.clock = law, SampleClock(self.t_next, law.Ts)
 
     def internal_state(self):
         if self.law is None:
@@ -366,8 +382,8 @@ class ControllerSlave(TableSlave):
         clock.j, clock.t_next = j, t0 + j * law.Ts
         return {"law": law, "clock": clock}
 
-    def _outputs(self):
-        values, law = self.values, self.law
+    def _outputs(self, law=None):
+        values, law = self.values, law or self.law
         for vr, value in zip(self._out, law.u + law.s):
             values[vr] = value
 
@@ -402,9 +418,11 @@ class PlantSlave(TableSlave):
         self._ud = list(zip(self._u, self._d))
         self._xyn = list(zip(self._x, self._y, self._n))
 
-    def _initialize(self):
-        self.plant = build_plant(self.INTERFACE, self.values)
-        self._outputs(self.plant.x)
+    def _initialize(self, commit=True):
+        plant = build_plant(self.INTERFACE, self.values)
+        self._outputs(plant.x)
+        if commit:
+            self.plant = plant
 
     def internal_state(self):
         return None if self.plant is None else {"x": list(self.plant.x)}

@@ -31,13 +31,13 @@ typedef struct {
     const int *link_same;            /* 1: this step's output (Gauss-Seidel, earlier FMU) */
     int n_sources;
     const int *source_col;           /* input column fed by a source */
-    const double *const *source;     /* its samples, one per step */
+    const double *const *source;     /* its samples of this chunk: step k at k - k_base */
 } Port;
 
 /* Steps k_from .. k_to - 1. Returns -1, or the step k of a failed call with *which =
  * 3 * port + (0 fmi2SetReal, 1 fmi2DoStep, 2 fmi2GetReal) and *status its status. */
 long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k_to, long long rows,
-                         double t0, double h, int *which, int *status)
+                         long long k_base, double t0, double h, int *which, int *status)
 {
     long long k;
     int i, j, s;
@@ -47,7 +47,7 @@ long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k
         for (i = 0; i < n_ports; ++i) {
             Port *p = &ports[i];
             double *in = p->in_rows + row * p->n_in;
-            for (j = 0; j < p->n_sources; ++j) in[p->source_col[j]] = p->source[j][k];
+            for (j = 0; j < p->n_sources; ++j) in[p->source_col[j]] = p->source[j][k - k_base];
             for (j = 0; j < p->n_links; ++j) {
                 const Port *src = &ports[p->link_port[j]];
                 in[p->link_col[j]] = src->out_rows[(p->link_same[j] ? next : row) * src->n_out

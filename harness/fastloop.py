@@ -57,7 +57,8 @@ def _build():
     fn = lib.fastloop_steps
     fn.restype = ctypes.c_longlong
     fn.argtypes = [_P(Port), ctypes.c_int, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
-                   ctypes.c_double, ctypes.c_double, _P(ctypes.c_int), _P(ctypes.c_int)]
+                   ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P(ctypes.c_int),
+                   _P(ctypes.c_int)]
     return fn
 
 
@@ -95,7 +96,7 @@ def ports_of(algorithm):
         port.link_port = ints([index[id(src)] for _, src, _, _ in p.links])
         port.link_scol = ints([scol for _, _, scol, _ in p.links])
         port.link_same = ints([int(same) for _, _, _, same in p.links])
-        sources = [(col, values) for col, q, values in algorithm.sources if q is p]
+        sources = [(col, buf) for col, q, _, buf in algorithm.sources if q is p]
         port.n_sources = len(sources)
         port.source_col = ints([col for col, _ in sources])
         arrays = (_P(ctypes.c_double) * max(1, len(sources)))(

@@ -32,6 +32,7 @@ import numpy as np
 
 from .fastloop import loop, ports_of
 from .fmu import FmuError
+from .signals import Source
 
 __all__ = ["Connection", "RunError", "Result", "Algorithm", "Recorder", "run", "ORDERS"]
 
@@ -103,7 +104,9 @@ class Algorithm:
         Initialized instances, in Gauss-Seidel order.
     connections : list of :class:`Connection`
     sources : dict
-        ``{(instance, variable): array}``, at least ``n_steps`` samples each.
+        ``{(instance, variable): array or Source}``: arrays of at least
+        ``n_steps`` samples, or :class:`harness.signals.Source` objects drawn
+        chunk by chunk (for runs too long to hold a signal whole).
     h, t0 : float
         Communication step and start time.
     order : {"gauss-seidel", "jacobi"}
@@ -127,7 +130,7 @@ class Algorithm:
         for (inst, var), values in sources.items():
             if inst not in by_name:
                 raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
-            if len(values) < n_steps:
+            if not isinstance(values, Source) and len(values) < n_steps:
                 raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {n_steps} steps")
         rows = n_steps + 1 if rows is None else max(2, int(rows))
         self.fmus, self.h, self.t0, self.order, self.rows = list(fmus), h, t0, order, rows
@@ -140,8 +143,11 @@ class Algorithm:
             dst, src = self.ports[c.dst], self.ports[c.src]
             same_step = order == "gauss-seidel" and position[c.src] < position[c.dst]
             dst.links.append((dst.inputs.index(c.dst_var), src, src.outputs.index(c.src_var), same_step))
+        # each source is copied (or drawn, a Source) chunk by chunk into its buffer
+        self.chunk = max(1, min(rows - 1, n_steps))
         self.sources = [(self.ports[inst].inputs.index(var), self.ports[inst],
-                         np.ascontiguousarray(values, dtype=float))
+                         values if isinstance(values, Source) else np.asarray(values, dtype=float),
+                         np.zeros(self.chunk))
                         for (inst, var), values in sources.items()]
         self.sequence = [self.ports[f.name] for f in fmus]
 
@@ -165,18 +171,20 @@ class Algorithm:
         if fast is not None:
             ports, self._keep = ports_of(self)
         which, status = ctypes.c_int(0), ctypes.c_int(0)
-        chunk = max(1, min(self.rows - 1, 2048 if progress else k_to - k_from))
+        chunk = min(self.chunk, 2048) if progress else self.chunk
         shown = [-1]
         k = k_from
         while k < k_to:
             end = min(k + chunk, k_to)
+            for _, _, values, buf in self.sources:
+                buf[:end - k] = values.take(end - k) if isinstance(values, Source) else values[k:end]
             if fast is not None:
-                failed = fast(ports, len(self.sequence), k, end, self.rows, self.t0, self.h,
+                failed = fast(ports, len(self.sequence), k, end, self.rows, k, self.t0, self.h,
                               ctypes.byref(which), ctypes.byref(status))
                 failure = None if failed < 0 else (failed, self.sequence[which.value // 3].fmu,
                                                     _CALLS[which.value % 3], status.value)
             else:
-                failure = self._python_steps(k, end)
+                failure = self._python_steps(k, end, k)
             done = end if failure is None else failure[0]
             if recorder is not None:
                 recorder.keep_range(k, done)
@@ -189,13 +197,13 @@ class Algorithm:
         if progress:
             sys.stderr.write("\n")
 
-    def _python_steps(self, k_from, k_to):
+    def _python_steps(self, k_from, k_to, k_base):
         """The loop of fastloop.c in Python: None, or (step, fmu, function, status) of a failure."""
         R, t0, h = self.rows, self.t0, self.h
         plan = [(p.fmu, *p.fmu.raw_calls(), p.in_vrs, p.out_vrs, p.n_in, p.n_out, p.in_flat,
                  ctypes.addressof(p.in_flat), ctypes.addressof(p.out_flat), 8 * p.n_in, 8 * p.n_out,
                  [(col, src.out_flat, src.n_out, scol, same) for col, src, scol, same in p.links],
-                 [(col, values) for col, port, values in self.sources if port is p])
+                 [(col, buf) for col, port, _, buf in self.sources if port is p])
                 for p in self.sequence]
         for k in range(k_from, k_to):
             t = t0 + k * h
@@ -203,8 +211,8 @@ class Algorithm:
             for (fmu, comp, set_real, do_step, get_real, in_vrs, out_vrs, n_in, n_out, in_flat,
                  in_addr, out_addr, in_stride, out_stride, links, sources) in plan:
                 base = row * n_in
-                for col, values in sources:
-                    in_flat[base + col] = values[k]
+                for col, buf in sources:
+                    in_flat[base + col] = buf[k - k_base]
                 for col, src_flat, src_n, scol, same in links:
                     in_flat[base + col] = src_flat[(nxt if same else row) * src_n + scol]
                 s = set_real(comp, in_vrs, n_in, in_addr + row * in_stride)

@@ -75,3 +75,76 @@ def parse_at(text):
         return float(at), float(value)
     except ValueError:
         raise ValueError(f"expected VALUE@TIME, for example 0.2@0.15, got {text!r}") from None
+
+
+class Source:
+    """An input signal drawn in order, chunk by chunk (:meth:`take`), for runs too long to hold
+    it whole: the samples are those of the array functions above, value for value."""
+
+    def take(self, m):
+        """The next ``m`` samples."""
+        raise NotImplementedError
+
+
+class Piecewise(Source):
+    """``steps`` (or, with ``add``, ``load_steps``) chunk by chunk."""
+
+    def __init__(self, h, changes, initial=0.0, t0=0.0, add=False):
+        self.h, self.t0, self.initial, self.add = h, t0, float(initial), add
+        self.changes = sorted(changes) if not add else list(changes)
+        self.k = 0
+
+    def take(self, m):
+        t = self.t0 + np.arange(self.k, self.k + m) * self.h
+        self.k += m
+        if self.add:
+            out = np.zeros(m)
+            for at, value in self.changes:
+                out[t >= at - 1e-9 * self.h] += float(value)
+            return out
+        out = np.full(m, self.initial)
+        for at, value in self.changes:
+            out[t >= at - 1e-9 * self.h] = float(value)
+        return out
+
+
+class WhiteSource(Source):
+    """``white_noise`` chunk by chunk (the same generator, drawn in order)."""
+
+    def __init__(self, sigma, seed, channel=0):
+        if sigma < 0:
+            raise ValueError(f"noise standard deviation must be >= 0, got {sigma!r}")
+        self.sigma, self.rng = sigma, _rng(seed, channel)
+
+    def take(self, m):
+        return self.sigma * self.rng.standard_normal(m)
+
+
+class BandSource(Source):
+    """``band_limited_noise`` chunk by chunk: the filter's state carried from chunk to chunk."""
+
+    def __init__(self, h, sigma, cutoff_hz, seed, channel=0, order=2):
+        if sigma < 0:
+            raise ValueError(f"noise standard deviation must be >= 0, got {sigma!r}")
+        nyquist = 0.5 / h
+        if not 0 < cutoff_hz < nyquist:
+            raise ValueError(f"cutoff must lie in (0, {nyquist:g}) Hz, got {cutoff_hz!r}")
+        self.sos = sps.butter(order, cutoff_hz / nyquist, output="sos")
+        impulse = sps.sosfilt(self.sos, np.r_[1.0, np.zeros(20 * int(nyquist / cutoff_hz) + 1000)])
+        self.scale = sigma / np.sqrt(np.sum(impulse ** 2))
+        self.rng = _rng(seed, channel)
+        self.zi = np.zeros((self.sos.shape[0], 2))
+        warm = 10 * int(nyquist / cutoff_hz) + 100
+        _, self.zi = sps.sosfilt(self.sos, self.rng.standard_normal(warm), zi=self.zi)
+
+    def take(self, m):
+        y, self.zi = sps.sosfilt(self.sos, self.rng.standard_normal(m), zi=self.zi)
+        return self.scale * y
+
+
+class SumSource(Source):
+    def __init__(self, *parts):
+        self.parts = parts
+
+    def take(self, m):
+        return sum(p.take(m) for p in self.parts)

@@ -1001,6 +1001,19 @@ class Judge:
         return self._ok(lambda res: None)
 
     def _x_GetReal(self, call):
+        bad = self._bad_vrs(call, "Real")
+        computed = [vr for vr in call.get("vrs", []) if bad is None and
+                    self.fmu.by_key[("Real", vr)].causality in ("output", "calculatedParameter")]
+        if bad is None and computed and self.m.phase == S_INIT:
+            # initial unknowns: computed from the current parameters, refused if one is invalid
+            verdicts = [(validity(self.fmu, v, self.values.get((v.type, v.vr))), v)
+                        for v in self.fmu.variables if v.causality == "parameter"]
+            wrong = [v.name for ok, v in verdicts if ok is False]
+            if wrong:
+                return self._err("refusal", f"invalid parameter(s) {', '.join(wrong)}")
+            if any(ok is None for ok, _ in verdicts):
+                return Expect((OK, ERROR), "either", "validity unknown",
+                              on={OK: lambda res: None, ERROR: self._to_error})
         return self._get(call, "Real")
 
     def _x_GetInteger(self, call):

@@ -72,10 +72,13 @@ static fmi2Status failf(Instance *in, const char *fmt, ...)
 static int allowed(Instance *in, const char *function, int mask)
 {
     if (in->st.machine & mask) return 1;
-    if (in->st.machine == ST_ERROR && in->st.failure[0])
+    if (in->st.machine == ST_ERROR && in->st.failure[0]) {
+        char before[sizeof in->st.failure];
+        snprintf(before, sizeof before, "%s", in->st.failure);
         failf(in, "%s: not allowed in state error (the instance failed before: %.400s)",
-              function, in->st.failure);
-    else
+              function, before);
+        snprintf(in->st.failure, sizeof in->st.failure, "%s", before);   /* the first reason stays */
+    } else
         failf(in, "%s: not allowed in state %s", function, FMI2_STATE_NAME(in->st.machine));
     return 0;
 }
@@ -88,8 +91,10 @@ static int allowed(Instance *in, const char *function, int mask)
 static void defaults(State *s)
 {
     int k;
-    memset(s, 0, sizeof *s);   /* t_next = 0 until fmi2SetupExperiment */
+    memset(s, 0, sizeof *s);
     s->magic = STATE_MAGIC;
+    s->t_next = 0.0;           /* the start time: fmi2SetupExperiment's, or 0 */
+    s->t_next_set = 1;
     s->machine = ST_INSTANTIATED;
     for (k = 0; k < N_VARS; ++k) {
         if (VARS[k].type == 'R') s->R[VARS[k].slot] = VARS[k].start;
@@ -270,7 +275,50 @@ fmi2Status function(fmi2Component c, const fmi2ValueReference vr[], size_t n, ct
     return fmi2OK;                                                                            \
 }
 
-GETTER(fmi2GetReal, fmi2Real, 'R', R, "a Real")
+/* In initialization mode the outputs and calculated parameters are what initialization
+ * would make of the current parameters (FMI 2.0's initial unknowns): computed on a copy. */
+static int preview(Instance *in, const fmi2ValueReference vr[], size_t n)
+{
+    size_t k;
+    int v, wanted = 0;
+    char why[sizeof ((State *)0)->failure];
+    State *copy;
+    for (k = 0; k < n; ++k)
+        if (vr[k] < (fmi2ValueReference)N_VARS && (VARS[vr[k]].causality == CAUS_OUTPUT ||
+                                                    VARS[vr[k]].causality == CAUS_CALCULATED))
+            wanted = 1;
+    if (!wanted) return 1;
+    copy = (State *)malloc(sizeof(State));
+    if (!copy) {
+        failf(in, "fmi2GetReal: out of memory");
+        return 0;
+    }
+    *copy = in->st;
+    if (!model_exit_initialization(copy, why, sizeof why)) {
+        free(copy);
+        failf(in, "fmi2GetReal: the initial outputs and calculated parameters cannot be computed "
+              "from the current parameters: %.400s", why);
+        return 0;
+    }
+    for (v = 0; v < N_VARS; ++v)
+        if (VARS[v].type == 'R' && (VARS[v].causality == CAUS_OUTPUT || VARS[v].causality == CAUS_CALCULATED))
+            in->st.R[VARS[v].slot] = copy->R[VARS[v].slot];
+    free(copy);
+    return 1;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    size_t k;
+    BEGIN(fmi2GetReal);
+    if (n && (!vr || !v)) return failf(in, "fmi2GetReal: NULL arrays for %zu values", n);
+    for (k = 0; k < n; ++k)
+        if (find(vr[k], 'R') < 0)
+            return failf(in, "fmi2GetReal: %u is not the value reference of a Real", vr[k]);
+    if (in->st.machine == ST_INIT_MODE && !preview(in, vr, n)) return fmi2Error;
+    for (k = 0; k < n; ++k) v[k] = in->st.R[find(vr[k], 'R')];
+    return fmi2OK;
+}
 GETTER(fmi2GetInteger, fmi2Integer, 'I', I, "an Integer")
 
 /* A value may be set: the right type, not computed by the FMU, and a parameter only

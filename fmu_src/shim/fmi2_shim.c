@@ -250,6 +250,7 @@ typedef struct {
     double *values;                   /* the slave's block of values (its announcement), or NULL */
     size_t n_values;
     char *kinds;                      /* per value reference: i, p, o, c (Reals) or n */
+    char guid[64];                    /* this FMU's GUID: a serialized state is tied to it */
 } Shim;
 
 #define VALUES_ANNOUNCEMENT "\x02shim-values "
@@ -291,8 +292,9 @@ typedef struct {
 #define SHIM_STATE_MAGIC 0x53484d32u
 #define SERIAL_MAGIC "MSPYFMU"
 #define SERIAL_VERSION 1u
-#define SERIAL_HEADER (sizeof SERIAL_MAGIC + sizeof(unsigned) + sizeof(int) + sizeof(double) \
-                       + sizeof(unsigned long long))
+#define SERIAL_GUID 64
+#define SERIAL_HEADER (sizeof SERIAL_MAGIC + sizeof(unsigned) + SERIAL_GUID + sizeof(int) \
+                       + sizeof(double) + sizeof(unsigned long long))
 
 /* FNV-1a, 64 bits: the serialized state's check against garbage, truncation and tampering
  * (not a signature: the slave checks every field again when the state is set). */
@@ -347,6 +349,7 @@ static int allowed(Shim *s, const char *function, int mask)
         snprintf(before, sizeof before, "%s", s->failure);
         refuse(s, "%s: not allowed in state error (the instance failed before: %.400s)",
                function, before);
+        snprintf(s->failure, sizeof s->failure, "%s", before);    /* the first reason stays */
     } else {
         refuse(s, "%s: not allowed in state %s", function, FMI2_STATE_NAME(s->machine));
     }
@@ -418,6 +421,17 @@ static char *resource_folder(const char *uri)
 static void log_to(const fmi2CallbackFunctions *functions, fmi2String name, const char *text)
 {
     functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError", "%s", text);
+}
+
+/* Deliver what the slave logged while it was made (its announcement of its values, a
+ * warning): pythonfmu hands a slave's messages over only at the end of a later call, and
+ * one still queued when the instance is freed crashes pythonfmu's destructor. A get of no
+ * values is a call that only does that. */
+static void flush_slave_log(Shim *s)
+{
+    fmi2Real none[1];
+    fmi2ValueReference vr[1] = {0};
+    inner.fmi2GetReal(s->c, vr, 0, none);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -493,10 +507,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     s->mine.componentEnvironment = s;
     s->loggingOn = loggingOn;
     s->machine = ST_INSTANTIATED;
+    snprintf(s->guid, sizeof s->guid, "%s", fmuGUID);
     s->name = strdup(name);
     if (s->name)
         s->c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, resources, &s->mine, visible,
                                      fmi2True);
+    if (s->c) flush_slave_log(s);
     free(resources);
     if (!s->c) {
         free(s->name);
@@ -566,6 +582,7 @@ fmi2Status fmi2Reset(fmi2Component c)
     BEGIN(fmi2Reset);
     forget_values(S(c));              /* pythonfmu makes a new slave: it announces its block anew */
     status = settle(S(c), inner.fmi2Reset(S(c)->c));
+    flush_slave_log(S(c));
     if (status <= fmi2Warning) {
         S(c)->machine = ST_INSTANTIATED;
         S(c)->t_next = 0.0;
@@ -588,6 +605,8 @@ static int all_in_block(const Shim *s, const fmi2ValueReference vr[], size_t n, 
         if (vr[k] >= s->n_values) return 0;
         kind = s->kinds[vr[k]];
         if (kind == 'n') return 0;
+        if ((kind == 'o' || kind == 'c') && s->machine == ST_INIT_MODE)
+            return 0;                 /* the slave computes them from the current parameters */
         if (writing && !(kind == 'i' || (kind == 'p' && (s->machine & (ST_INSTANTIATED | ST_INIT_MODE)))))
             return 0;
     }
@@ -710,17 +729,24 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
     ShimState *w = shim_state(state);
     unsigned version = SERIAL_VERSION;
     unsigned long long sum;
+    size_t needed = 0;
     fmi2Status status;
     fmi2Byte *p = bytes;
     BEGIN(fmi2SerializeFMUstate);
     if (!w) return refuse(S(c), "fmi2SerializeFMUstate: not a state of this FMU");
-    if (!bytes || size <= SERIAL_HEADER) return refuse(S(c), "fmi2SerializeFMUstate: buffer too small");
-    status = settle(S(c), inner.fmi2SerializeFMUstate(S(c)->c, w->inner, bytes + SERIAL_HEADER,
-                                                      size - SERIAL_HEADER));
+    if (!bytes) return refuse(S(c), "fmi2SerializeFMUstate: NULL buffer");
+    status = settle(S(c), inner.fmi2SerializedFMUstateSize(S(c)->c, w->inner, &needed));
     if (status > fmi2Warning) return status;
-    sum = checksum(bytes + SERIAL_HEADER, size - SERIAL_HEADER);
+    if (size < SERIAL_HEADER + needed)
+        return refuse(S(c), "fmi2SerializeFMUstate: a buffer of %zu bytes, %zu needed "
+                      "(fmi2SerializedFMUstateSize)", size, SERIAL_HEADER + needed);
+    status = settle(S(c), inner.fmi2SerializeFMUstate(S(c)->c, w->inner, bytes + SERIAL_HEADER, needed));
+    if (status > fmi2Warning) return status;
+    sum = checksum(bytes + SERIAL_HEADER, needed);
     memcpy(p, SERIAL_MAGIC, sizeof SERIAL_MAGIC); p += sizeof SERIAL_MAGIC;
     memcpy(p, &version, sizeof version); p += sizeof version;
+    memset(p, 0, SERIAL_GUID);
+    memcpy(p, S(c)->guid, strlen(S(c)->guid)); p += SERIAL_GUID;
     memcpy(p, &w->machine, sizeof w->machine); p += sizeof w->machine;
     memcpy(p, &w->t_next, sizeof w->t_next); p += sizeof w->t_next;
     memcpy(p, &sum, sizeof sum);
@@ -744,8 +770,17 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
         return refuse(S(c), "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes "
                       "not starting with " SERIAL_MAGIC ")", size);
     memcpy(&version, bytes + sizeof SERIAL_MAGIC, sizeof version);
-    memcpy(&machine, bytes + sizeof SERIAL_MAGIC + sizeof version, sizeof machine);
-    memcpy(&t_next, bytes + sizeof SERIAL_MAGIC + sizeof version + sizeof machine, sizeof t_next);
+    {
+        char guid[SERIAL_GUID + 1];
+        memcpy(guid, bytes + sizeof SERIAL_MAGIC + sizeof version, SERIAL_GUID);
+        guid[SERIAL_GUID] = '\0';
+        if (strcmp(guid, S(c)->guid) != 0)
+            return refuse(S(c), "fmi2DeSerializeFMUstate: a state of another FMU (its GUID is not %s)",
+                          S(c)->guid);
+    }
+    memcpy(&machine, bytes + sizeof SERIAL_MAGIC + sizeof version + SERIAL_GUID, sizeof machine);
+    memcpy(&t_next, bytes + sizeof SERIAL_MAGIC + sizeof version + SERIAL_GUID + sizeof machine,
+           sizeof t_next);
     memcpy(&sum, bytes + SERIAL_HEADER - sizeof sum, sizeof sum);
     if (sum != checksum(bytes + SERIAL_HEADER, size - SERIAL_HEADER))
         return refuse(S(c), "fmi2DeSerializeFMUstate: the state is damaged (truncated or altered: "
