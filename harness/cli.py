@@ -172,6 +172,10 @@ def parser(prog):
     s = add("step", help="one setpoint step (or a sequence) of the closed loop")
     s.add_argument("--mode", choices=tuple(MODES), required=True, help="controller mode")
     _scenario_options(s, required=True)
+    s.add_argument("--record-every", type=count(1), default=1, metavar="K",
+                   help="keep every K-th communication point in result.csv (the metrics still see all)")
+    s.add_argument("--stream", action="store_true",
+                   help="write result.csv while the run goes instead of keeping the record in memory")
     s.add_argument("--out", required=True, help="output folder")
 
     sw = add("sweep", help="many runs on Dask: grids, Monte-Carlo spreads, the robustness preset")
@@ -352,7 +356,9 @@ def _check_step(args, check_out=True):
         raise UsageError(f"argument --channel: must lie in 1..{len(loop.setpoints)} (the tracked "
                          f"outputs), got {args.channel}")
     n = int(round(d / 2e-4)) + 1
-    _memory_check(n, 2 * (len(loop.setpoints) + len(loop.states)) + len(loop.commands) * 3
+    kept = n if getattr(args, "stream", False) is False else 5000
+    kept = min(kept, -(-n // getattr(args, "record_every", 1)))
+    _memory_check(kept, 2 * (len(loop.setpoints) + len(loop.states)) + len(loop.commands) * 3
                   + len(loop.loads) + len(loop.noises) + 3)
     if check_out:
         _check_out(args.out)
@@ -380,11 +386,12 @@ def _title(sc):
     return f"{sc.label()}: {what}" + (f", {loads}" if loads else "") + f" ({sc.order})"
 
 
-def _write(out, result, sc, title):
+def _write(out, result, sc, title, write_csv=True):
     """result.csv, metrics.json and response.png of one run; returns the metrics."""
     from .plots import plot_responses
 
-    write_table(out / "result.csv", result.table)
+    if write_csv:
+        write_table(out / "result.csv", result.table)
     metrics = window_metrics(sc, result) if len(result.table) > 1 else {}
     if len(result.table) > 1:
         metrics["segments"] = [{"event": label, **m} for label, m in segment_metrics(sc, result)]
@@ -394,14 +401,15 @@ def _write(out, result, sc, title):
     return metrics
 
 
-def _run(sc, fmu_dir, out, title):
+def _run(sc, fmu_dir, out, title, every=1, stream=False):
     """Simulate into ``out``; on failure write the partial result, then re-raise."""
+    path = out / "result.csv" if stream else None
     try:
-        result = simulate(sc, fmu_dir, progress=sys.stderr.isatty())
+        result = simulate(sc, fmu_dir, progress=sys.stderr.isatty(), every=every, stream=path)
     except RunError as exc:
-        _write(out, exc.partial, sc, title + " (stopped by a failure)")
+        _write(out, exc.partial, sc, title + " (stopped by a failure)", write_csv=not stream)
         raise
-    return result, _write(out, result, sc, title)
+    return result, _write(out, result, sc, title, write_csv=not stream)
 
 
 def _table(rows, keys=METRIC_KEYS):
@@ -421,7 +429,8 @@ def cmd_step(args):
                    noise_pos=args.noise_pos, noise_vel=args.noise_vel, loads=list(args.load),
                    setpoints=list(args.setpoint), seed=args.seed, channel=args.channel)
     with output_folder(args.out) as out:
-        result, metrics = _run(sc, args.fmus, out, _title(sc))
+        result, metrics = _run(sc, args.fmus, out, _title(sc), every=args.record_every,
+                               stream=args.stream)
     steps = [(label, m) for label, m in segment_metrics(sc, result) if "overshoot_pct" in m]
     loads = [(label, m) for label, m in segment_metrics(sc, result) if "peak_deviation_m" in m]
     print(_table(steps))

@@ -256,15 +256,19 @@ class Recorder:
         Each is given ``(steps, rows)`` of every chunk: all its steps (not
         only the kept ones) and their rows (``time`` first, then the columns
         of :meth:`Algorithm.columns`), for statistics of the whole run.
+    preview : int
+        With ``stream``: also keep about this many rows, evenly spaced, in
+        :meth:`table` (for a figure of the run).
     """
 
-    def __init__(self, algorithm, n_steps, every=1, stream=None, observers=()):
+    def __init__(self, algorithm, n_steps, every=1, stream=None, observers=(), preview=0):
         if every < 1:
             raise ValueError(f"every must be >= 1, got {every!r}")
         self.alg, self.n, self.every, self.stream = algorithm, n_steps, int(every), stream
         self.observers = list(observers)
         self.names, self._where = algorithm.columns()
         self.direct = algorithm.rows >= n_steps + 1 and every == 1 and stream is None
+        self.preview_every = max(1, -(-n_steps // preview)) if stream is not None and preview else 0
         self._chunks = []
         self._file = None
         self.last = -1                # the latest step kept
@@ -305,6 +309,10 @@ class Recorder:
             self._file = open(self.stream, "w")
             self._file.write(",".join(["time"] + self.names) + "\n")
         np.savetxt(self._file, block, delimiter=",", fmt="%.17g")
+        if self.preview_every:
+            shown = steps[(steps % self.preview_every == 0) | (steps == self.n - 1)]
+            if shown.size:
+                self._chunks.append(self._rows(shown))
 
     def close(self):
         if self._file is not None:
@@ -341,7 +349,7 @@ RING = 4097
 
 
 def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
-        start_values=None, progress=False, every=1, stream=None, observers=()):
+        start_values=None, progress=False, every=1, stream=None, observers=(), preview=0):
     """Initialize the FMUs, run ``n_steps`` communication steps, free them: the common lifecycle.
 
     Parameters
@@ -353,7 +361,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         As for :class:`Algorithm` (``signals``: its sources).
     start_values : dict, optional
         ``{instance: {variable: value}}`` set in initialization mode.
-    every, stream, observers
+    every, stream, observers, preview
         As for :class:`Recorder`.
 
     Returns
@@ -369,7 +377,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     direct = every == 1 and stream is None
     alg = Algorithm(fmus, connections, signals, h, n_steps, order, t0,
                     rows=n_steps + 1 if direct else min(RING, n_steps + 1))
-    recorder = Recorder(alg, n_steps, every, stream, observers)
+    recorder = Recorder(alg, n_steps, every, stream, observers, preview)
     k = 0
     try:
         start_values = start_values or {}

@@ -30,6 +30,8 @@ from .metrics import load_metrics, step_metrics
 __all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_metrics",
            "segment_metrics", "MODES", "FLAVOURS"]
 
+#: Rows a streamed run keeps in memory for its figure.
+PREVIEW = 5000
 #: Communication step of the paper's DSP: 5 kHz.
 H = 2e-4
 
@@ -126,8 +128,16 @@ def scenario_paths(sc, fmu_dir):
     return paths
 
 
-def simulate(sc, fmu_dir, progress=False):
-    """Run the scenario; return :class:`harness.master.Result` (raises RunError)."""
+def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
+    """Run the scenario; return :class:`harness.master.Result` (raises RunError).
+
+    ``every``: keep every K-th communication point (and the last); ``stream``:
+    write the kept rows to this CSV file instead of keeping them (the table
+    then holds a preview of at most about PREVIEW rows). Either way the signals
+    are drawn chunk by chunk and ``step``'s metrics are computed on every row
+    as the run goes (``result.metrics``), so a long run's memory stays small
+    and its metrics are those of the whole record.
+    """
     if sc.mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
     paths = scenario_paths(sc, fmu_dir)
@@ -143,28 +153,49 @@ def simulate(sc, fmu_dir, progress=False):
         if not 1 <= index <= len(names):
             raise ValueError(f"{what} must lie in 1..{len(names)}, got {index}")
 
-    d = sig.load_steps(n, sc.h, sc.loads)
+    # the signals, drawn chunk by chunk (the same samples as signals' array functions)
+    d = sig.Piecewise(sc.h, sc.loads, add=True)
     if sc.band_load:
         sigma, cutoff = sc.band_load
-        d = d + sig.band_limited_noise(n, sc.h, sigma, cutoff, sc.seed, channel=2)
+        d = sig.SumSource(d, sig.BandSource(sc.h, sigma, cutoff, sc.seed, channel=2))
     sigmas = dict(sc.noise)
     sigmas.setdefault(1, sc.noise_pos)
     sigmas.setdefault(2, sc.noise_vel)
     signals = {("controller", loop.setpoints[sc.channel - 1]):
-               sig.steps(n, sc.h, [(sc.step_time, sc.amplitude)] + list(sc.setpoints)),
+               sig.Piecewise(sc.h, [(sc.step_time, sc.amplitude)] + list(sc.setpoints)),
                ("plant", loop.loads[sc.load_channel - 1]): d}
     start_plant = {}
     for j, name in enumerate(loop.noises):
         if sigmas.get(j + 1, 0.0):
-            samples = sig.white_noise(n + 1, sigmas[j + 1], sc.seed, channel=j if j < 2 else j + 1)
-            signals[("plant", name)] = samples[1:]
-            start_plant[name] = samples[0]
-    for j, name in enumerate(loop.noises):      # the scalar loop has always recorded both
-        if not loop.structured:
-            signals.setdefault(("plant", name), np.zeros(n))
+            noise = sig.WhiteSource(sigmas[j + 1], sc.seed, channel=j if j < 2 else j + 1)
+            start_plant[name] = float(noise.take(1)[0])        # n(t_0); the inputs: n(t_(k+1))
+            signals[("plant", name)] = noise
+        elif not loop.structured:                               # the scalar loop records both
+            signals[("plant", name)] = sig.Piecewise(sc.h, [])
+    observers = []
+    long_run = every > 1 or stream is not None
+    if long_run:
+        from .streaming import StreamingMetrics
+
+        names = [f"{inst}.{v}" for inst, vs in (("controller", _inputs_outputs(controller, loop, signals, "controller")),
+                                                ("plant", _inputs_outputs(plant, loop, signals, "plant")))
+                 for v in vs]
+        observers.append(StreamingMetrics(sc, loop, names, n, _Cp(loop, sc)))
     result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
-                 start_values={"plant": start_plant}, progress=progress)
-    return _with_loop_columns(result, loop, sc)
+                 start_values={"plant": start_plant}, progress=progress, every=every, stream=stream,
+                 observers=observers, preview=PREVIEW if stream is not None else 0)
+    result = _with_loop_columns(result, loop, sc)
+    if observers:
+        result.metrics = observers[0]
+    return result
+
+
+def _inputs_outputs(fmu, loop, signals, inst):
+    """The record's columns of one FMU, as the master orders them: inputs, then Real outputs."""
+    inputs = [c.dst_var for c in loop.connections if c.dst == inst]
+    inputs += [var for (i, var) in signals if i == inst and var not in inputs]
+    outputs = [v.name for v in fmu.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    return inputs + outputs
 
 
 def _Cp(loop, sc):
@@ -190,6 +221,8 @@ def _with_loop_columns(result, loop, sc):
 def window_metrics(sc, result):
     """Step metrics of the stepped output over [step_time, first load or setpoint change) and
     load metrics after each load (``load<i>_...``); all segments in ``segment_metrics``."""
+    if getattr(result, "metrics", None) is not None:        # a long run: computed as it went
+        return result.metrics.window_metrics()
     t = result["time"]
     y = result["loop.y"]
     u = result["loop.u"]
@@ -217,6 +250,8 @@ def _load_windows(sc, result):
 def segment_metrics(sc, result):
     """One row per event: each setpoint change (step metrics from the previous setpoint to the
     new one, up to the next event) and each load (load metrics). ``[(label, metrics)]``."""
+    if getattr(result, "metrics", None) is not None:
+        return result.metrics.segment_metrics()
     t, y, u = result["time"], result["loop.y"], result["loop.u"]
     rows = []
     changes = [(sc.step_time, sc.amplitude)] + sorted(sc.setpoints)

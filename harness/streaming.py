@@ -101,11 +101,14 @@ class _Load:
         self.sum = total
         self.peak = max(self.peak, float(np.max(e)))
         floor = self.band * self.peak
-        for ki, ei in zip(k.tolist(), e.tolist()):
-            while self.stack and self.stack[-1][1] <= ei:
-                self.stack.pop()
-            if ei > floor:
-                self.stack.append((ki, ei))
+        # candidates for the last exit: samples above every later one; the chunk's own (e[i] >
+        # max e[i+1:]) replace the older ones they dominate; those below the band never count
+        later = np.maximum.accumulate(e[::-1])[::-1]
+        own = np.append(e[:-1] > later[1:], True) & (e > floor)
+        top = float(later[0])
+        while self.stack and self.stack[-1][1] <= top:
+            self.stack.pop()
+        self.stack.extend(zip(k[own].tolist(), e[own].tolist()))
 
     def result(self):
         dt = (self.last - self.first) / (self.count - 1) if self.count > 1 else 0.0

@@ -106,7 +106,7 @@ def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir, flavour):
     c, p = pair(fmu_dir, 1, flavour)
     try:
         blob = p.serialize_state(p.get_state())          # a plant's state into a controller
-        with pytest.raises(FmuError, match="not a (valid |serialized )?state of this FMU") as info:
+        with pytest.raises(FmuError, match="not a (valid |serialized )?state of this FMU|a state of another FMU") as info:
             c.set_state(c.deserialize_state(blob))
         assert info.value.status == 3
     finally:
