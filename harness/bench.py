@@ -184,3 +184,49 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python", pair=None):
     print(f"  process peak RSS {rss:.1f} MiB")
     print(f"  final tracked output, FMUs vs baseline: |difference| {f['final_position_difference_m']:.3g}")
     return f
+
+
+def bench_sweep(fmu_dir, runs=96, flavour="native", duration=0.3):
+    """Runs per second of a sweep with 1 and with 2 Dask workers on this machine (one run in
+    each process, timed alone, for the per-run overhead), and the workers' memory before and
+    after. Prints the figures; returns them."""
+    import os
+    import tempfile
+
+    import psutil
+    from dask.distributed import Client, LocalCluster
+
+    from .sweep import batches, grid_runs, run_batch, run_one
+
+    specs = grid_runs(dict(amplitude=1e-3, duration=duration, flavour=flavour), ["multiscale"],
+                      {"plant.a21": [f"x{1 + 0.001 * i}" for i in range(runs)]},
+                      {"plant.a21": 5477.53})
+    alone = run_one(specs[0], fmu_dir)                 # warm: extraction, imports
+    alone = min((run_one(s, fmu_dir)["wall_s"] for s in specs[:5]))
+    sc = Scenario(mode="multiscale", duration=duration, flavour=flavour)
+    stepping = min(simulate(sc, fmu_dir).step_wall_s for _ in range(3))
+    figures = {"runs": runs, "flavour": flavour, "duration_s": duration,
+               "run_wall_s": alone, "stepping_s": stepping, "overhead_s": alone - stepping}
+    rss = lambda: psutil.Process(os.getpid()).memory_info().rss  # noqa: E731
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster, Client(cluster) as client:
+            client.gather(client.map(run_one, specs[:workers * 2], fmu_dir=str(fmu_dir), pure=False))
+            before = sum(client.run(rss).values())
+            t0 = time.perf_counter()
+            client.gather(client.map(run_batch, batches(specs, workers), fmu_dir=str(fmu_dir), pure=False))
+            wall = time.perf_counter() - t0
+            after = sum(client.run(rss).values())
+        figures[f"runs_per_s_{workers}"] = runs / wall
+        figures[f"worker_rss_mib_before_{workers}"] = before / 2 ** 20
+        figures[f"worker_rss_mib_after_{workers}"] = after / 2 ** 20
+    figures["speedup"] = figures["runs_per_s_2"] / figures["runs_per_s_1"]
+    print(f"sweep benchmark ({flavour} FMUs): {runs} runs of {duration:g} s, multiscale, on Dask")
+    print(f"  one run alone {alone * 1e3:.1f} ms: stepping {stepping * 1e3:.1f} ms, overhead "
+          f"(instantiate, design, signals, metrics) {figures['overhead_s'] * 1e3:.1f} ms")
+    for w in (1, 2):
+        print(f"  {w} worker{'s' if w > 1 else ' '}: {figures[f'runs_per_s_{w}']:6.1f} runs/s, workers' "
+              f"memory {figures[f'worker_rss_mib_before_{w}']:.0f} MiB before, "
+              f"{figures[f'worker_rss_mib_after_{w}']:.0f} MiB after")
+    print(f"  speed-up 2 workers / 1: {figures['speedup']:.2f}x (machine: {os.cpu_count()} cores)")
+    return figures

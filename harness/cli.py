@@ -221,6 +221,8 @@ def parser(prog):
     be = add("bench", help="cost per communication step and real-time factor")
     be.add_argument("--duration", type=number("positive"), default=1.0)
     be.add_argument("--repeat", type=count(1), default=3)
+    be.add_argument("--sweep", action="store_true",
+                    help="the sweep's scaling instead: runs/s with 1 and 2 Dask workers")
     return p
 
 
@@ -669,6 +671,11 @@ def cmd_bench(args):
     from .bench import bench
 
     _fmus(args)
+    if args.sweep:
+        from .bench import bench_sweep
+
+        bench_sweep(args.fmus, flavour=args.flavour)
+        return
     bench(args.fmus, duration=args.duration, repeat=args.repeat, flavour=args.flavour, pair=args.pair)
 
 

@@ -53,7 +53,10 @@ def _build():
         if proc.returncode != 0:
             return None
         os.replace(partial, library)
-    lib = ctypes.CDLL(str(library))
+    # PyDLL: called with the GIL held, as the Python loop's calls are. Released, every call
+    # of a pythonfmu FMU would take it back, and any other Python thread (a Dask worker's
+    # event loop) would get it in between: each call then waits for the switch interval.
+    lib = ctypes.PyDLL(str(library))
     fn = lib.fastloop_steps
     fn.restype = ctypes.c_longlong
     fn.argtypes = [_P(Port), ctypes.c_int, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,

@@ -34,6 +34,8 @@ _STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes
 
 
 _EXTRACTED = {}
+#: fmpy FMU objects whose instance was freed, by extracted folder: reused by the next Fmu.
+_IDLE = {}
 
 # fmpy's logger proxy (which formats the variadic message in C) keeps the one
 # Python callback it was last given in a global, so per-instance callbacks
@@ -116,9 +118,15 @@ class Fmu:
         self.unzipdir, self.md = _extracted(self.path)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.messages = []
-        self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                instanceName=instance_name)
+        idle = _IDLE.setdefault(self.unzipdir, [])
+        if idle:                          # fmpy's loading of the functions costs ~5 ms per object
+            self._slave = idle.pop()
+            self._slave.instanceName = instance_name
+        else:
+            self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                    modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                    instanceName=instance_name)
+        self._pooled = False
         self._callbacks = fmi2CallbackFunctions()
         self._callbacks.logger = _LOGGER
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -263,10 +271,16 @@ class Fmu:
                 except FMICallException:
                     pass
             if self._instantiated:
-                self._slave.freeInstance()
+                # fmi2FreeInstance without fmpy's freeLibrary: the loaded object is kept for
+                # the next instance of this FMU in the process
+                self._slave.fmi2FreeInstance(self._slave.component)
         finally:
+            freed = self._instantiated
             self._instantiated = self._initialized = False
             _INSTANCES.pop(self._key, None)
+            if freed and not self._pooled:    # the freed object serves the next instance
+                self._pooled = True
+                _IDLE.setdefault(self.unzipdir, []).append(self._slave)
 
     # -- per-step calls on raw addresses ----------------------------------------
 

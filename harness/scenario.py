@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import numpy.lib.recfunctions as rfn
 
 from fmu_src.maglev_core.law import MODE_TABLE
 
@@ -213,7 +212,12 @@ def _with_loop_columns(result, loop, sc):
     extra = {"loop.r": table[f"controller.{loop.setpoints[sc.channel - 1]}"],
              "loop.y": loop.tracked(table, sc.channel, _Cp(loop, sc)) * np.ones(len(table)),
              "loop.u": u[peak]}
-    result.table = rfn.append_fields(table, list(extra), list(extra.values()), usemask=False)
+    out = np.empty(len(table), dtype=table.dtype.descr + [(name, "f8") for name in extra])
+    for name in table.dtype.names:
+        out[name] = table[name]
+    for name, values in extra.items():
+        out[name] = values
+    result.table = out
     result.loop = loop
     return result
 

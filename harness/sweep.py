@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RunSpec", "grid_runs", "monte_carlo_runs", "run_one", "run_sweep", "robustness_runs",
+__all__ = ["RunSpec", "grid_runs", "monte_carlo_runs", "run_one", "run_batch", "run_sweep", "robustness_runs",
            "METRICS", "read_runs"]
 
 METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_m", "u_peak")
@@ -159,6 +159,17 @@ def run_one(spec, fmu_dir):
     return row
 
 
+def run_batch(specs, fmu_dir):
+    """Several runs in one task (fewer, longer tasks: less work for the scheduler)."""
+    return [run_one(spec, fmu_dir) for spec in specs]
+
+
+def batches(specs, workers):
+    """Specs in batches: about 8 tasks per worker, at most 16 runs each."""
+    size = max(1, min(16, len(specs) // (8 * max(1, workers))))
+    return [specs[i:i + size] for i in range(0, len(specs), size)]
+
+
 def read_runs(path):
     """The rows of a runs.csv (numbers as floats, NaN for empty)."""
     if not Path(path).is_file():
@@ -251,13 +262,21 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
                                        processes=True, dashboard_address=None)
                 client = Client(cluster)
             try:
-                futures = client.map(run_one, todo, fmu_dir=fmu_dir, pure=False)
+                # a window of tasks in flight, topped up as they finish: the scheduler never
+                # holds the whole sweep, and rows are written as they come
+                n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
+                pending = iter(batches(todo, n_workers))
+                running = as_completed([client.submit(run_batch, batch, fmu_dir, pure=False)
+                                        for batch in itertools.islice(pending, 4 * n_workers)])
                 started, count, failed = time.perf_counter(), 0, 0
-                for future in as_completed(futures):
-                    row = future.result()
-                    writer.write(row)
-                    count += 1
-                    failed += row["status"].startswith("failed")
+                for future in running:
+                    for row in future.result():
+                        writer.write(row)
+                        count += 1
+                        failed += row["status"].startswith("failed")
+                    batch = next(pending, None)
+                    if batch is not None:
+                        running.add(client.submit(run_batch, batch, fmu_dir, pure=False))
                     if progress:
                         _progress(count, len(todo), failed, started)
                 if progress:
