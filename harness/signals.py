@@ -6,7 +6,6 @@ channel, so the same seed gives the same noise whatever else is drawn.
 """
 
 import numpy as np
-from scipy import signal as sps
 
 __all__ = ["times", "steps", "white_noise", "band_limited_noise", "parse_at"]
 
@@ -55,17 +54,7 @@ def band_limited_noise(n, h, sigma, cutoff_hz, seed, channel=0, order=2):
     The filter starts from its stationary state (no start-up transient); the
     scale uses the filter's impulse-response energy.
     """
-    if sigma < 0:
-        raise ValueError(f"noise standard deviation must be >= 0, got {sigma!r}")
-    nyquist = 0.5 / h
-    if not 0 < cutoff_hz < nyquist:
-        raise ValueError(f"cutoff must lie in (0, {nyquist:g}) Hz, got {cutoff_hz!r}")
-    sos = sps.butter(order, cutoff_hz / nyquist, output="sos")
-    impulse = sps.sosfilt(sos, np.r_[1.0, np.zeros(20 * int(nyquist / cutoff_hz) + 1000)])
-    gain = np.sqrt(np.sum(impulse ** 2))
-    warm = 10 * int(nyquist / cutoff_hz) + 100
-    w = _rng(seed, channel).standard_normal(n + warm)
-    return sigma / gain * sps.sosfilt(sos, w)[warm:]
+    return BandSource(h, sigma, cutoff_hz, seed, channel, order).take(n)
 
 
 def parse_at(text):
@@ -129,6 +118,8 @@ class BandSource(Source):
         nyquist = 0.5 / h
         if not 0 < cutoff_hz < nyquist:
             raise ValueError(f"cutoff must lie in (0, {nyquist:g}) Hz, got {cutoff_hz!r}")
+        from scipy import signal as sps    # here: scipy.signal costs 50 MB and 1 s to import
+
         self.sos = sps.butter(order, cutoff_hz / nyquist, output="sos")
         impulse = sps.sosfilt(self.sos, np.r_[1.0, np.zeros(20 * int(nyquist / cutoff_hz) + 1000)])
         self.scale = sigma / np.sqrt(np.sum(impulse ** 2))
@@ -138,6 +129,8 @@ class BandSource(Source):
         _, self.zi = sps.sosfilt(self.sos, self.rng.standard_normal(warm), zi=self.zi)
 
     def take(self, m):
+        from scipy import signal as sps
+
         y, self.zi = sps.sosfilt(self.sos, self.rng.standard_normal(m), zi=self.zi)
         return self.scale * y
 
