@@ -248,6 +248,8 @@ def _scenario_options(s, required):
                    help="seeded band-limited random load: std SIGMA, Butterworth cutoff HZ")
     s.add_argument("--seed", type=count(0), default=0, help="noise seed")
     s.add_argument("--channel", type=count(1), default=1, help="tracked output that steps (1-based)")
+    s.add_argument("--load-channel", type=count(1), default=1, metavar="K",
+                   help="plant load input d[K] that --load and --random-load drive (1-based)")
 
 
 # -- checks before a run -----------------------------------------------------------------
@@ -357,6 +359,9 @@ def _check_step(args, check_out=True):
     if args.channel > len(loop.setpoints):
         raise UsageError(f"argument --channel: must lie in 1..{len(loop.setpoints)} (the tracked "
                          f"outputs), got {args.channel}")
+    if args.load_channel > len(loop.loads):
+        raise UsageError(f"argument --load-channel: must lie in 1..{len(loop.loads)} (the plant's "
+                         f"load inputs), got {args.load_channel}")
     n = int(round(d / 2e-4)) + 1
     kept = n if getattr(args, "stream", False) is False else 5000
     kept = min(kept, -(-n // getattr(args, "record_every", 1)))
@@ -379,18 +384,22 @@ def _scenario(args, params, **kw):
                     band_load=band, **kw)
 
 
-def _title(sc):
-    what = f"{sc.amplitude:g} step at {sc.step_time:g} s"
+def _title(sc, units):
+    """The scenario in words, in the declared units of the stepped output and the load."""
+    from .plots import eng
+
+    y, d = units.get("y", ""), units.get("d", "")
+    what = f"{eng(sc.amplitude, y)} step at {sc.step_time:g} s"
     if sc.setpoints:
-        what = "step sequence " + ", ".join([f"{sc.amplitude:g}@{sc.step_time:g}"] +
-                                              [f"{v:g}@{t:g}" for t, v in sorted(sc.setpoints)])
-    loads = ", ".join(f"load {v:g} at {t:g} s" for t, v in sc.loads)
+        what = "step sequence " + ", ".join([f"{eng(sc.amplitude, y)} at {sc.step_time:g} s"] +
+                                              [f"{eng(v, y)} at {t:g} s" for t, v in sorted(sc.setpoints)])
+    loads = ", ".join(f"load {eng(v, d)} at {t:g} s" for t, v in sc.loads)
     return f"{sc.label()}: {what}" + (f", {loads}" if loads else "") + f" ({sc.order})"
 
 
-def _write(out, result, sc, title, write_csv=True):
+def _write(out, result, sc, write_csv=True, note=""):
     """result.csv, metrics.json and response.png of one run; returns the metrics."""
-    from .plots import plot_responses
+    from .plots import SCALAR_UNITS, plot_responses
 
     if write_csv:
         write_table(out / "result.csv", result.table)
@@ -399,19 +408,20 @@ def _write(out, result, sc, title, write_csv=True):
         metrics["segments"] = [{"event": label, **m} for label, m in segment_metrics(sc, result)]
     write_json(out / "metrics.json", metrics)
     if len(result.table) > 1:
+        title = _title(sc, getattr(result, "units", None) or SCALAR_UNITS) + note
         plot_responses(out / "response.png", [(sc.label(), result)], sc.amplitude, title, sc.loads)
     return metrics
 
 
-def _run(sc, fmu_dir, out, title, every=1, stream=False):
+def _run(sc, fmu_dir, out, every=1, stream=False):
     """Simulate into ``out``; on failure write the partial result, then re-raise."""
     path = out / "result.csv" if stream else None
     try:
         result = simulate(sc, fmu_dir, progress=sys.stderr.isatty(), every=every, stream=path)
     except RunError as exc:
-        _write(out, exc.partial, sc, title + " (stopped by a failure)", write_csv=not stream)
+        _write(out, exc.partial, sc, write_csv=not stream, note=" (stopped by a failure)")
         raise
-    return result, _write(out, result, sc, title, write_csv=not stream)
+    return result, _write(out, result, sc, write_csv=not stream)
 
 
 def _table(rows, keys=METRIC_KEYS):
@@ -429,9 +439,10 @@ def cmd_step(args):
     sc = _scenario(args, params, mode=args.mode, amplitude=args.amplitude, duration=args.duration,
                    step_time=args.step_at, q_int=args.q_int, order=args.order,
                    noise_pos=args.noise_pos, noise_vel=args.noise_vel, loads=list(args.load),
-                   setpoints=list(args.setpoint), seed=args.seed, channel=args.channel)
+                   setpoints=list(args.setpoint), seed=args.seed, channel=args.channel,
+                   load_channel=args.load_channel)
     with output_folder(args.out) as out:
-        result, metrics = _run(sc, args.fmus, out, _title(sc), every=args.record_every,
+        result, metrics = _run(sc, args.fmus, out, every=args.record_every,
                                stream=args.stream)
     steps = [(label, m) for label, m in segment_metrics(sc, result) if "overshoot_pct" in m]
     loads = [(label, m) for label, m in segment_metrics(sc, result) if "peak_deviation_m" in m]
@@ -454,7 +465,7 @@ def cmd_demo(args):
             sc = _scenario(args, params, mode=mode, amplitude=1e-3, duration=0.3, q_int=1e12,
                            noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed)
             (out / mode).mkdir()
-            result, metrics = _run(sc, args.fmus, out / mode, _title(sc))
+            result, metrics = _run(sc, args.fmus, out / mode)
             runs.append((sc.label(), result))
             rows.append((sc.label(), metrics))
         noise = runs[0][1]["plant.n_pos"] if "plant.n_pos" in runs[0][1].columns else np.zeros(1)
@@ -606,7 +617,8 @@ def cmd_sweep(args):
     scenario = dict(amplitude=args.amplitude, duration=args.duration, step_time=args.step_at,
                     q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
                     noise_vel=args.noise_vel, loads=list(args.load), setpoints=list(args.setpoint),
-                    seed=args.seed, channel=args.channel, flavour=args.flavour, pair=args.pair,
+                    seed=args.seed, channel=args.channel, load_channel=args.load_channel,
+                    flavour=args.flavour, pair=args.pair,
                     controller=params["controller"], plant=params["plant"],
                     controller_fmu=str(args.controller) if args.controller else None,
                     plant_fmu=str(args.plant) if args.plant else None)

@@ -36,6 +36,11 @@ class LoopSignals:
     states: tuple        # plant outputs: x_pos, x_vel, or x[1..n]
     Cp: np.ndarray       # (p, n): tracked output i = Cp[i] @ states
     structured: bool
+    units: tuple = ()    # ((name, unit), ...) of the setpoints, commands and loads
+
+    def unit(self, name):
+        """The declared unit of a setpoint, command or load ('' if none)."""
+        return dict(self.units).get(name, "")
 
     def tracked(self, table, channel, Cp=None):
         """The true tracked output ``C'_channel x`` (channel 1-based) from a result table."""
@@ -104,6 +109,8 @@ def loop_signals(controller_md, plant_md):
             raise InterfaceError(f"controller input {name} is fed by no plant output of that name")
     if len(noises) != len(states):
         raise InterfaceError(f"plant FMU: {len(noises)} noise inputs for {len(states)} states")
+    units = tuple((n, c[n].unit or "") for n in setpoints + commands) + \
+        tuple((n, p[n].unit or "") for n in loads)
     return LoopSignals(connections=tuple(Connection(*link) for link in links), setpoints=setpoints,
                        commands=commands, loads=loads, noises=noises, states=states, Cp=Cp,
-                       structured=structured)
+                       structured=structured, units=units)

@@ -82,10 +82,11 @@ def _load_columns(result):
 
 
 def _units(result, units):
+    """The caller's units, else the declared units of the run's tracked output, command and load
+    (a table without them, a partial run of the scalar loop: m, N, N)."""
     if units is not None:
         return units
-    loop = getattr(result, "loop", None)
-    return SCALAR_UNITS if loop is None or not loop.structured else {}
+    return getattr(result, "units", None) or SCALAR_UNITS
 
 
 def _with_unit(text, unit):
@@ -202,7 +203,9 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
         if len(load_cols) > 1:
             axes[3].legend(fontsize=7, loc="upper left")
     draw_loads(axes, loads, ft, label_ax=axes[3] if load_cols else ax_y, unit=d_unit or "")
-    ax_y.set_ylabel(_with_unit("tracked output y", u_big))
+    names = getattr(first, "names", None) or {}
+    y_name, u_name = names.get("y", "y"), names.get("u", "u")
+    ax_y.set_ylabel(_with_unit(f"tracked output {y_name}", u_big if y_unit == "m" else ""))
     ax_y.set_title(wrap_title(title), fontsize=10)
     ax_y.legend(loc="lower right" if inset is not None else "best", fontsize=8)
     ax_e.set_yscale("log")
@@ -214,9 +217,9 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
     ax_e.set_title("tracking error |y - r| (values below 1e-9 of the step drawn at that floor); "
                    "written: steady-state error r - y, mean over the last 10 % of each segment (bars)",
                    fontsize=8)
-    ax_u.set_ylabel(_with_unit("command u", u_unit))
-    if not y_unit:                      # a spec pair's output of unknown unit: SI prefixes
-        ax_y.yaxis.set_major_formatter(EngFormatter())
+    ax_u.set_ylabel(_with_unit(f"command {u_name}", u_unit))
+    if y_unit != "m":                   # not a length: SI prefixes on the declared unit
+        ax_y.yaxis.set_major_formatter(EngFormatter(unit=y_unit or ""))
     axes[-1].set_xlabel(f"time ({tu})")
     axes[-1].set_xlim(t0 * ft, t1 * ft)
     for ax in axes:

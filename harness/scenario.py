@@ -219,6 +219,10 @@ def _with_loop_columns(result, loop, sc):
         out[name] = values
     result.table = out
     result.loop = loop
+    result.units = {"y": loop.unit(loop.setpoints[sc.channel - 1]), "u": loop.unit(loop.commands[peak]),
+                    "d": loop.unit(loop.loads[sc.load_channel - 1])}
+    result.names = {"y": loop.setpoints[sc.channel - 1].replace("r", "y", 1) if loop.structured else "y",
+                    "u": loop.commands[peak], "d": loop.loads[sc.load_channel - 1]}
     return result
 
 

@@ -135,3 +135,26 @@ def test_the_six_axis_native_gains_equal_python_control(spec_dir):
     K_I = np.array(f.get([f"K_I[{k},{i}]" for k in range(1, r + 1) for i in range(1, p + 1)])).reshape(r, p)
     f.close()
     assert np.linalg.norm(np.hstack([K_C, K_I]) - K) <= 1e-9 * np.linalg.norm(K)
+
+
+def test_step_on_a_pair_drives_the_chosen_load_input_and_uses_the_declared_units(spec_dir, tmp_path, capsys):
+    """--load-channel K puts the load on d[K]; the run's units are the modelDescription's (a
+    rotation in rad, forces in N) and the metrics equal a Scenario run with load_channel = K."""
+    from harness.cli import main
+    from harness.scenario import window_metrics
+
+    argv = ["--fmus", str(spec_dir), "--pair", "SixAxis", "--flavour", "native", "step", "--mode",
+            "multiscale", "--amplitude", "1e-3", "--duration", "0.2", "--channel", "4",
+            "--load-channel", "2", "--load", "0.1@0.1", "--out", str(tmp_path / "o")]
+    assert main(argv) == 0
+    lines = (tmp_path / "o" / "result.csv").read_text().splitlines()
+    head, rows = lines[0].split(","), np.loadtxt(lines[1:], delimiter=",")
+    assert "plant.d[1]" not in head and np.max(rows[:, head.index("plant.d[2]")]) == 0.1
+    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=0.2, channel=4, load_channel=2,
+                  loads=[(0.1, 0.1)], pair="SixAxis", flavour="native")
+    result = simulate(sc, spec_dir)
+    assert result.units == {"y": "rad", "u": "N", "d": "N"}
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["load1_peak_deviation_m"] == window_metrics(sc, result)["load1_peak_deviation_m"] > 0
+    assert main(argv[:-2] + ["--load-channel", "7", "--out", str(tmp_path / "p")]) == 2
+    assert "--load-channel: must lie in 1..6" in capsys.readouterr().err
