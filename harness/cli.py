@@ -200,6 +200,10 @@ def parser(prog):
     pp = add("paper", help="reproduce the paper's Figs. 2-6 and claims")
     pp.add_argument("--out", default=os.path.join("artifacts", "paper"))
     pp.add_argument("--only", nargs="+", metavar="NAME", help="run only these experiments")
+    pp.add_argument("--monte-carlo", type=count(1), default=100, metavar="N",
+                    help="plants per mode of the Monte-Carlo row (default 100)")
+    pp.add_argument("--robustness-runs", type=Path, metavar="FILE",
+                    help="report the runs.csv of a sweep --preset robustness instead")
 
     cl = add("claims", help="the paper's claims on a pair: multiscale vs conventional")
     cl.add_argument("--channel", type=count(1), default=1, help="tracked output that steps (1-based)")
@@ -495,10 +499,15 @@ def cmd_paper(args):
         raise UsageError(f"argument --only: unknown experiment(s) {', '.join(unknown)}; the "
                          f"experiments are {', '.join(EXPERIMENTS)}")
     _fmus(args)
+    if args.robustness_runs is not None and not args.robustness_runs.is_file():
+        raise UsageError(f"argument --robustness-runs: {args.robustness_runs} is not a file (the "
+                         "runs.csv of sweep --preset robustness)")
     _check_out(args.out)
     print(f"reproducing the paper into {args.out}")
     with output_folder(args.out) as out:
-        summary = run_paper(args.fmus, out, only=args.only, flavour=args.flavour)
+        summary = run_paper(args.fmus, out, only=args.only, flavour=args.flavour,
+                            options={"monte_carlo": args.monte_carlo,
+                                     "robustness_runs": args.robustness_runs})
     for where, claim, paper, ours, verdict in claims(summary):
         print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")

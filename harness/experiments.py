@@ -80,6 +80,7 @@ class Context:
     flavour: str
     out: Path
     design: object
+    options: dict = field(default_factory=dict)
     cache: dict = field(default_factory=dict, repr=False)
 
     def sim(self, **scenario):

@@ -18,18 +18,22 @@ from harness.scenario import MODES
 pytestmark = pytest.mark.fmu
 
 
+MC_PLANTS = 12
+
+
 @pytest.fixture(scope="module")
 def paper(fmu_dir, tmp_path_factory):
     """Run the whole command once, as a user would, and load its summary."""
     out = tmp_path_factory.mktemp("paper")
     proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), "paper",
-                           "--out", str(out)], capture_output=True, text=True, timeout=900)
+                           "--monte-carlo", str(MC_PLANTS), "--out", str(out)],
+                          capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return out, json.loads((out / "summary.json").read_text())
 
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise", "alternatives_step",
-           "alternatives_load", "alternatives_load_after_step", "robustness")
+           "alternatives_load", "alternatives_load_after_step", "robustness", "monte_carlo")
 
 
 def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
@@ -43,7 +47,7 @@ def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
 def test_every_experiment_is_one_object_with_its_claims_and_figures():
     """An experiment carries its run, its claims (paper's value, verdict) and its figures."""
     assert list(EXPERIMENTS) == ["fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise",
-                                 "alternatives", "robustness"]
+                                 "alternatives", "robustness", "monte_carlo"]
     figures = []
     for name, exp in EXPERIMENTS.items():
         assert isinstance(exp, Experiment) and exp.name == name and exp.title and callable(exp.run)
@@ -66,7 +70,7 @@ def test_the_report_rows_are_the_experiments_claims(paper):
             judged = c.judge(s[name])
             if judged is not None:
                 expected.append((c.where, c.claim, c.paper, *judged))
-    assert rows == expected and len(rows) == 17
+    assert rows == expected and len(rows) == 18
     report = (out / "report.md").read_text()
     for row in rows:
         assert "| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" in report
@@ -242,3 +246,29 @@ def test_robustness_to_a_10_percent_model_error(paper):
             if "sampled_loop_stable" in e:
                 assert e["sampled_loop_stable"], (mode, case)
     assert max(e["overshoot_pct"] for e in r["multiscale"].values()) < 10.0
+
+
+def test_the_monte_carlo_row_equals_single_runs_of_its_plants(paper, fmu_dir):
+    """The row's percentiles are those of step runs of the same seeded plants, each simulated
+    here on its own (the preset's draws: a11, a21, b2 uniform within +-20 %)."""
+    from harness.scenario import Scenario, simulate, window_metrics
+    from harness.sweep import robustness_runs
+
+    _, summary = paper
+    mc = summary["monte_carlo"]["modes"]
+    assert {v["runs"] for v in mc.values()} == {MC_PLANTS}
+    assert all(v["unstable_fraction"] == 0 and v["failed"] == 0 for v in mc.values())
+    specs = [s for s in robustness_runs(n=MC_PLANTS) if s.scenario["mode"] == "multiscale"]
+    overshoot = []
+    for spec in specs:
+        kw = dict(spec.scenario)
+        assert set(kw["plant"]) == {"a11", "a21", "b2"}
+        assert all(abs(kw["plant"][k] / v - 1) <= 0.2 for k, v in
+                   (("a11", -5.69), ("a21", 5477.53), ("b2", 3.19)))    # eq. 22
+        sc = Scenario(**kw)
+        overshoot.append(window_metrics(sc, simulate(sc, fmu_dir))["overshoot_pct"])
+    p50, p90, p99, top = mc["multiscale"]["overshoot_pct_p50_p90_p99_max"]
+    assert p50 == pytest.approx(np.percentile(overshoot, 50), rel=1e-12)
+    assert p99 == pytest.approx(np.percentile(overshoot, 99), rel=1e-12)
+    assert top == max(overshoot)
+    assert p99 < mc["lq_1e12"]["overshoot_pct_p50_p90_p99_max"][0]
