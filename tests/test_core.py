@@ -262,3 +262,26 @@ def test_discrete_design_closed_loop_matches_the_oracle():
         plant.step(law.u, TS)
     ref = oracle.simulate("conventional", 1e-3, 1000, discrete=True)
     assert rel_err(xs, ref[:, 0]) < 1e-9
+
+
+def test_matvec_is_the_left_to_right_sum_of_each_row():
+    """The compiled product equals the plain left-to-right sum bit for bit (the native
+    flavour's loop) and numpy's product to rounding; bad matrices are refused."""
+    from maglev_core.kernel import matvec
+
+    rng = np.random.default_rng(5)
+    for m, n in ((1, 1), (3, 6), (24, 36)):
+        M = rng.standard_normal((m, n)) * 10.0 ** rng.uniform(-8, 8, (m, n))
+        z = (rng.standard_normal(n) * 10.0 ** rng.uniform(-6, 6, n)).tolist()
+        f = matvec(M.tolist())
+        out = f(z)
+        for row, value in zip(M.tolist(), out):
+            acc = 0.0
+            for c, x in zip(row, z):
+                acc = acc + c * x
+            assert value == acc
+        assert np.allclose(out, M @ np.array(z), rtol=1e-12, atol=0)
+        assert f.rows == tuple(map(tuple, M.tolist()))
+    for bad in ([[1.0, float("nan")]], [[1.0], [1.0, 2.0]], [[]]):
+        with pytest.raises(ValueError, match="matvec"):
+            matvec(bad)

@@ -54,6 +54,7 @@ import numpy as np
 
 from .design import PIDesign
 from .errors import DesignError
+from .kernel import matvec
 from .plant import as_matrix, check_period, check_plant, zoh
 
 __all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES",
@@ -129,6 +130,7 @@ class SampledLaw:
         self.s0 = as_matrix("xm0", xm0, (self.n, 1)).ravel().tolist() + [0.0] * self.p
         M = np.block([[Cu, Du], [As, Bs]])
         self._rows = tuple(tuple(row) for row in M.tolist())
+        self._matvec = matvec(self._rows)           # out = M [s; w], compiled once
         self.reset()
 
     #: Attributes that make up the stepper's state (see :meth:`get_state`).
@@ -190,8 +192,7 @@ class SampledLaw:
 
         Updates the state to ``s[k+1]`` and returns ``u[k]`` (a list of r floats).
         """
-        z = self.s + w
-        out = [sum(map(mul, row, z)) for row in self._rows]
+        out = self._matvec(self.s + w)
         self.u = out[:self.r]
         self.s = out[self.r:]
         return self.u
@@ -259,7 +260,7 @@ class GainSwitchingLaw(_SwitchingLaw):
     def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time):
         super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0)
         _, _, Cu, Du = law_matrices(A, B, Cp, track, Ts, CONVENTIONAL)
-        self._track_u = _rows(np.hstack([Cu, Du]))
+        self._track_u = matvec(_rows(np.hstack([Cu, Du])))
         self._ki_track = np.array(track.K_I, dtype=float)
         self._ki_main = np.array(design.K_I, dtype=float)
         self.k_switch = sample_count(switch_time, self.Ts)
@@ -291,10 +292,10 @@ class GainSwitchingLaw(_SwitchingLaw):
             self._bumpless(lam)
             self.lam = lam
         z = self.s + w
-        out = [sum(map(mul, row, z)) for row in self._rows]
+        out = self._matvec(z)
         u = out[:self.r]
         if lam < 1.0:
-            u_t = [sum(map(mul, row, z)) for row in self._track_u]
+            u_t = self._track_u(z)
             u = [(1.0 - lam) * a + lam * b for a, b in zip(u_t, u)]
         self.u = u
         self.s = out[self.r:]
@@ -332,8 +333,7 @@ class IntegralResetLaw(_SwitchingLaw):
             y, r = w[self.p:], w[:self.p]
             err = max(abs(sum(map(mul, row, y)) - ri) for row, ri in zip(self._cp, r))
             self.frozen = err > self.reset_band * self.step_size
-        z = self.s + w
-        out = [sum(map(mul, row, z)) for row in self._rows]
+        out = self._matvec(self.s + w)
         self.u = out[:self.r]
         self.s = out[self.r:]
         if self.frozen:

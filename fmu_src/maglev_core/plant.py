@@ -8,12 +8,12 @@ with ``A`` of shape (n, n) and ``B`` of shape (n, r).
 """
 
 import math
-from operator import mul
 
 import numpy as np
 from scipy.linalg import expm
 
 from .errors import DesignError, DimensionError
+from .kernel import matvec
 
 __all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState"]
 
@@ -142,7 +142,7 @@ class PlantStepper:
         self.x = [float(v) for v in self.x0]
 
     def rows(self, h):
-        """Rows of ``[Ad(h) | Bd(h)]`` as tuples of floats, computed once per ``h``.
+        """``[Ad(h) | Bd(h)]`` compiled by :func:`~maglev_core.kernel.matvec`, made once per ``h``.
 
         A host that passes ``h = t(n+1) - t(n)`` gives step sizes that differ
         in their last bits, and a jittered step differs from the last one by
@@ -159,7 +159,7 @@ class PlantStepper:
                 rows = self._composed(near, h - near)
             else:
                 Ad, Bd = zoh(self.A, self.B, h)
-                rows = tuple(tuple(row) for row in np.hstack([Ad, Bd]).tolist())
+                rows = matvec(np.hstack([Ad, Bd]).tolist())
                 if len(self._anchors) >= self.CACHE_SIZE:
                     del self._anchors[next(iter(self._anchors))]
                 self._anchors[h] = rows       # composed steps start only from exponentials
@@ -171,7 +171,7 @@ class PlantStepper:
     def _composed(self, h0, d):
         """Rows for the step ``h0 + d`` from those of ``h0`` (see :meth:`rows`)."""
         n = self.n
-        M0 = np.array(self._anchors[h0])
+        M0 = np.array(self._anchors[h0].rows)
         Ad0, Bd0 = M0[:, :n], M0[:, n:]
         X = self.A * d
         norm = np.abs(X).sum(axis=0).max()
@@ -185,7 +185,7 @@ class PlantStepper:
             F = F + term / (k + 1)
             if norm ** (k + 1) / math.factorial(k + 1) < 1e-18 or k >= 30:
                 break
-        return tuple(tuple(row) for row in np.hstack([E @ Ad0, E @ Bd0 + F @ self.B * d]).tolist())
+        return matvec(np.hstack([E @ Ad0, E @ Bd0 + F @ self.B * d]).tolist())
 
     def step(self, u, h):
         """Advance by ``h`` with the input vector ``u`` (length r, u + d) held.
@@ -195,8 +195,7 @@ class PlantStepper:
         """
         if h != self._h:
             self._h, self._rows_h = h, self.rows(h)
-        z = self.x + list(u)
-        x = [sum(map(mul, row, z)) for row in self._rows_h]
+        x = self._rows_h(self.x + list(u))
         if not all(map(math.isfinite, x)):
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
