@@ -15,6 +15,7 @@ machines better than absolute times.
 """
 
 import resource
+import shutil
 import time
 import tracemalloc
 
@@ -186,23 +187,28 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python", pair=None):
     return f
 
 
-def bench_sweep(fmu_dir, runs=96, flavour="native", duration=0.3):
+def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0):
     """Runs per second of a sweep with 1 and with 2 Dask workers on this machine (one run in
     each process, timed alone, for the per-run overhead), and the workers' memory before and
-    after. Prints the figures; returns them."""
+    after. ``runs``: default, as many as take about ``seconds`` on one worker (at least 96).
+    Prints the figures; returns them."""
     import os
-    import tempfile
 
     import psutil
     from dask.distributed import Client, LocalCluster
 
     from .sweep import batches, grid_runs, run_batch, run_one
 
-    specs = grid_runs(dict(amplitude=1e-3, duration=duration, flavour=flavour), ["multiscale"],
-                      {"plant.a21": [f"x{1 + 0.001 * i}" for i in range(runs)]},
-                      {"plant.a21": 5477.53})
-    alone = run_one(specs[0], fmu_dir)                 # warm: extraction, imports
-    alone = min((run_one(s, fmu_dir)["wall_s"] for s in specs[:5]))
+    def specs_of(count):
+        return grid_runs(dict(amplitude=1e-3, duration=duration, flavour=flavour), ["multiscale"],
+                         {"plant.a21": [f"x{1 + 1e-5 * i}" for i in range(count)]},
+                         {"plant.a21": 5477.53})
+
+    probe = specs_of(5)
+    run_one(probe[0], fmu_dir)                         # warm: extraction, imports
+    alone = min((run_one(s, fmu_dir)["wall_s"] for s in probe))
+    runs = runs or int(min(5000, max(96, seconds / alone)))
+    specs = specs_of(runs)
     sc = Scenario(mode="multiscale", duration=duration, flavour=flavour)
     stepping = min(simulate(sc, fmu_dir).step_wall_s for _ in range(3))
     figures = {"runs": runs, "flavour": flavour, "duration_s": duration,
@@ -230,3 +236,86 @@ def bench_sweep(fmu_dir, runs=96, flavour="native", duration=0.3):
               f"{figures[f'worker_rss_mib_after_{w}']:.0f} MiB after")
     print(f"  speed-up 2 workers / 1: {figures['speedup']:.2f}x (machine: {os.cpu_count()} cores)")
     return figures
+
+
+def _best(fn, repeat):
+    return min(_timed(fn)[1] for _ in range(repeat))
+
+
+def bench_hosts(fmu_dir, duration=1.0, repeat=3):
+    """Every figure of the loop in one run: the plain-Python baseline, both flavours in the
+    fmpy harness, in the C host (fixed steps, and steps t(k+1) - t(k) that differ in their
+    last bits, also over a 10 times longer run) and in libcosim, where each is available.
+    Prints a table (us per step, whole run, real-time factor, ratios); returns the rows."""
+    import importlib.util
+    import os
+
+    from .chost import run_host
+
+    sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration)
+    n = sc.n_steps
+    probe = Fmu(fmu_paths(fmu_dir, "python")["controller"], "probe")
+    try:
+        probe.initialize(0.0)
+        gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
+        model = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
+    finally:
+        probe.close()
+    A, B = [[model[0], model[1]], [model[2], model[3]]], [model[4], model[5]]
+    base = _best(lambda: baseline_loop(gains, A, B, sc.amplitude, n), repeat)
+    rows = [("plain Python loop (baseline)", base / n, base, None)]
+    harness = {}
+    flavours = [f for f in ("python", "native")
+                if all(p.is_file() for p in fmu_paths(fmu_dir, f).values())]
+    for flavour in flavours:
+        run = Scenario(mode="multiscale", amplitude=1e-3, duration=duration, flavour=flavour)
+        simulate(run, fmu_dir)                                    # extracted, imported
+        whole, step = [], []
+        for _ in range(repeat):
+            result, wall = _timed(lambda: simulate(run, fmu_dir))
+            whole.append(wall)
+            step.append(result.step_wall_s)
+        harness[flavour] = min(step) / n
+        rows.append((f"{flavour} FMUs, fmpy harness", min(step) / n, min(whole), flavour))
+    if shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc"):
+        for flavour in flavours:
+            for steps, k in (("fixed", 1), ("diff", 1), ("diff", 10)):
+                best = None
+                for _ in range(repeat):
+                    proc, _, stepping = run_host(fmu_dir, flavour, n=k * n, every=0, steps=steps)
+                    if proc.returncode != 0:
+                        raise RuntimeError(f"C host: {proc.stderr.strip()[-300:]}")
+                    if best is None or stepping < best[0]:
+                        best = (stepping, proc.wall_s)
+                what = "h fixed" if steps == "fixed" else "h = t(k+1) - t(k)"
+                rows.append((f"{flavour} FMUs, C host, {what}, {k * duration:g} s", best[0] / (k * n),
+                             best[1] / k, flavour))
+    if importlib.util.find_spec("libcosimpy") is not None:
+        from .cosim import NS, libcosim_execution
+
+        for flavour in flavours:
+            best = None
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                ex, _ = libcosim_execution(fmu_dir, flavour=flavour)
+                t1 = time.perf_counter()
+                ex.simulate_until(target_time=int(round(n * sc.h * NS)))
+                t2 = time.perf_counter()
+                if best is None or t2 - t1 < best[0]:
+                    best = (t2 - t1, t2 - t0)
+            rows.append((f"{flavour} FMUs, libcosim (Jacobi)", best[0] / n, best[1], flavour))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"benchmark: {duration:g} s of closed loop at {1 / H:g} Hz = {n} communication steps, "
+          f"best of {repeat}; machine: {os.cpu_count()} cores, load average {load:.2f} at the end")
+    head = (f"  {'':48s}{'us/step':>9s}{'whole run':>12s}{'RTF':>8s}{'x baseline':>12s}"
+            f"{'x harness':>11s}")
+    print(head)
+    for label, per_step, whole, flavour in rows:
+        ratio_h = (f"{per_step / harness[flavour]:11.2f}" if flavour in harness
+                   and "harness" not in label else f"{'':11s}")
+        print(f"  {label:48s}{per_step * 1e6:9.2f}{whole * 1e3:10.1f}ms{duration / whole:8.1f}"
+              f"{per_step / (base / n):12.1f}{ratio_h}")
+    print("  (us/step: the stepping loop only; whole run: load or instantiate, initialize, step, "
+          "free; C host: the whole process; x harness: us/step over the same flavour's in the "
+          "fmpy harness)")
+    return [dict(label=label, step_us=per_step * 1e6, whole_s=whole) for label, per_step, whole, _ in rows]

@@ -698,6 +698,11 @@ def cmd_bench(args):
         bench_sweep(args.fmus, flavour=args.flavour)
         return
     bench(args.fmus, duration=args.duration, repeat=args.repeat, flavour=args.flavour, pair=args.pair)
+    if args.pair is None and args.controller is None and args.plant is None:
+        from .bench import bench_hosts
+
+        print()
+        bench_hosts(args.fmus, duration=args.duration, repeat=args.repeat)
 
 
 def cmd_build(args):

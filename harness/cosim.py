@@ -12,7 +12,7 @@ from .fmu import model_description
 from .loop import loop_signals
 from .scenario import H, MODES, fmu_paths
 
-__all__ = ["libcosim_loop", "libcosim_ssp"]
+__all__ = ["libcosim_execution", "libcosim_loop", "libcosim_ssp"]
 
 NS = 1_000_000_000
 
@@ -51,8 +51,9 @@ def _record(ex, slaves, names, n_steps):
 SIGNALS = ("plant.x_pos", "plant.x_vel", "plant.y_pos", "controller.u", "controller.xi")
 
 
-def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H, flavour="python"):
-    """The paper's loop built in libcosim by hand: connections and initial values via its API."""
+def libcosim_execution(fmu_dir, mode="multiscale", amplitude=1e-3, h=H, flavour="python"):
+    """The paper's loop built in libcosim by hand (connections and initial values via its
+    API): ``(execution, {instance: slave index})``."""
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimSlave import CosimLocalSlave
 
@@ -71,6 +72,12 @@ def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H,
                                   slaves[c.dst], refs[c.dst][c.dst_var])
     ex.real_initial_value(slaves["controller"], refs["controller"]["r"], float(amplitude))
     ex.integer_initial_value(slaves["controller"], refs["controller"]["mode"], MODES[mode])
+    return ex, slaves
+
+
+def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H, flavour="python"):
+    """Run :func:`libcosim_execution` ``n_steps`` steps; ``{instance.var: samples}``."""
+    ex, slaves = libcosim_execution(fmu_dir, mode, amplitude, h, flavour)
     return _record(ex, slaves, SIGNALS, n_steps)
 
 

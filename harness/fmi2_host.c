@@ -3,7 +3,7 @@
  * and a plant FMU, Gauss-Seidel, at a fixed communication step.
  *
  *   fmi2_host CTRL_DIR CTRL_ID CTRL_GUID PLANT_DIR PLANT_ID PLANT_GUID \
- *             VR_R VR_CY VR_CV VR_U VR_XI  VR_PU VR_PY VR_PV VR_X VR_V  N H R
+ *             VR_R VR_CY VR_CV VR_U VR_XI  VR_PU VR_PY VR_PV VR_X VR_V  N H R [EVERY [STEPS]]
  *
  * CTRL_DIR and PLANT_DIR are extracted FMUs; the value references are the
  * controller's r, y_pos, y_vel, u, xi and the plant's u, y_pos, y_vel, x_pos,
@@ -13,6 +13,12 @@
  * terminate and free, checks every status, prints one CSV row per step
  * (time, x_pos, x_vel, u, xi, after the step) and exits 0 only if every call,
  * teardown included, returned fmi2OK.
+ *
+ * EVERY (default 1): print every EVERY-th row and the last (0: the last only,
+ * for timing). STEPS: "fixed" (default: every step is H) or "diff" (the step is
+ * t(k+1) - t(k) with t(k) = k H, as fmusim and Ecos pass it: it differs from H
+ * in the last bits from step to step). On stderr: "host: N steps in S s" (the
+ * stepping loop's wall time, monotonic clock).
  *
  * Build: gcc -O2 -I<fmpy>/c-code fmi2_host.c -o fmi2_host -ldl
  * Win64: x86_64-w64-mingw32-gcc -O2 -D__USE_MINGW_ANSI_STDIO=1 -I<fmpy>/c-code fmi2_host.c
@@ -29,6 +35,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 
@@ -165,6 +172,20 @@ static void load(Fmu *f, const char *dir, const char *id, const char *guid, cons
     }
 }
 
+static double seconds(void)
+{
+#ifdef _WIN32
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+#else
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+#endif
+}
+
 static void teardown(Fmu *f, int initialized)
 {
     if (initialized) check(f, "fmi2Terminate", f->terminate(f->c));
@@ -181,18 +202,23 @@ int main(int argc, char **argv)
     fmi2ValueReference vr_r, vr_cy[2], vr_cout[2], vr_pu, vr_py[2], vr_pout[2];
     fmi2Real y[2], r, h, cout[2], pout[2], in[3];
     fmi2ValueReference vr_cin[3];
-    long n, k;
-    int ok = 1;
+    long n, k, every;
+    int ok = 1, diff;
+    double started;
 
 #ifdef _WIN32
     _setmode(_fileno(stdout), _O_BINARY);   /* "\n", not "\r\n", as on Linux */
     _setmode(_fileno(stderr), _O_BINARY);
 #endif
-    if (argc != 20) {
+    if (argc < 20 || argc > 22 || (argc == 22 && strcmp(argv[21], "fixed") != 0 &&
+                                   strcmp(argv[21], "diff") != 0)) {
         fprintf(stderr, "usage: %s CTRL_DIR CTRL_ID CTRL_GUID PLANT_DIR PLANT_ID PLANT_GUID "
-                "VR_R VR_CY VR_CV VR_U VR_XI VR_PU VR_PY VR_PV VR_X VR_V N H R\n", argv[0]);
+                "VR_R VR_CY VR_CV VR_U VR_XI VR_PU VR_PY VR_PV VR_X VR_V N H R "
+                "[EVERY [fixed|diff]]\n", argv[0]);
         return 2;
     }
+    every = argc > 20 ? atol(argv[20]) : 1;
+    diff = argc > 21 && strcmp(argv[21], "diff") == 0;
     vr_r = (fmi2ValueReference)atol(argv[7]);
     vr_cy[0] = (fmi2ValueReference)atol(argv[8]);
     vr_cy[1] = (fmi2ValueReference)atol(argv[9]);
@@ -221,21 +247,24 @@ int main(int argc, char **argv)
     ok &= check(&plant, "fmi2ExitInitializationMode", plant.exit_init(plant.c));
 
     printf("time,x_pos,x_vel,u,xi\n");
+    started = seconds();
     for (k = 0; ok && k < n; ++k) {
-        fmi2Real t = (fmi2Real)k * h;
+        fmi2Real t = (fmi2Real)k * h, step = diff ? (fmi2Real)(k + 1) * h - t : h;
         ok &= check(&plant, "fmi2GetReal(y)", plant.get_real(plant.c, vr_py, 2, y));
         in[0] = r;
         in[1] = y[0];
         in[2] = y[1];
         ok &= check(&ctrl, "fmi2SetReal(r, y)", ctrl.set_real(ctrl.c, vr_cin, 3, in));
-        ok &= check(&ctrl, "fmi2DoStep", ctrl.do_step(ctrl.c, t, h, fmi2True));
+        ok &= check(&ctrl, "fmi2DoStep", ctrl.do_step(ctrl.c, t, step, fmi2True));
         ok &= check(&ctrl, "fmi2GetReal(u, xi)", ctrl.get_real(ctrl.c, vr_cout, 2, cout));
         ok &= check(&plant, "fmi2SetReal(u)", plant.set_real(plant.c, &vr_pu, 1, &cout[0]));
-        ok &= check(&plant, "fmi2DoStep", plant.do_step(plant.c, t, h, fmi2True));
+        ok &= check(&plant, "fmi2DoStep", plant.do_step(plant.c, t, step, fmi2True));
         ok &= check(&plant, "fmi2GetReal(x)", plant.get_real(plant.c, vr_pout, 2, pout));
-        printf("%.17g,%.17g,%.17g,%.17g,%.17g\n", (fmi2Real)(k + 1) * h, pout[0], pout[1],
-               cout[0], cout[1]);
+        if ((every > 0 && (k + 1) % every == 0) || k == n - 1)
+            printf("%.17g,%.17g,%.17g,%.17g,%.17g\n", (fmi2Real)(k + 1) * h, pout[0], pout[1],
+                   cout[0], cout[1]);
     }
+    fprintf(stderr, "host: %ld steps in %.9f s\n", k, seconds() - started);
     teardown(&ctrl, 1);
     teardown(&plant, 1);
     if (fflush(stdout) != 0) failures++;
