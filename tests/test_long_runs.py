@@ -2,7 +2,6 @@
 record; the kept rows are the full record's rows."""
 
 import json
-import resource
 import subprocess
 import sys
 
@@ -38,8 +37,11 @@ def test_decimated_and_streamed_runs_have_the_whole_records_metrics(fmu_dir, tmp
 
 def test_an_hour_long_stream_stays_small(fmu_dir, tmp_path):
     """Ten simulated minutes at 5 kHz (3e6 steps) streamed: the process stays well under 200 MB."""
-    code = ("import resource, sys; from harness.cli import main; s = main(sys.argv[1:]); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); sys.exit(s)")
+    # VmHWM, the peak RSS of this process's own memory map: ru_maxrss would also count the
+    # parent's RSS at the spawn (Linux keeps the larger of the two across exec)
+    code = ("import sys; from harness.cli import main; s = main(sys.argv[1:]); "
+            "print(next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')));"
+            " sys.exit(s)")
     proc = subprocess.run([sys.executable, "-c", code, "--fmus", str(fmu_dir), "--flavour", "native",
                            "step", "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "600",
                            "--load", "0.2@300", "--noise-pos", "2.5e-9", "--record-every", "1000",
