@@ -74,6 +74,11 @@ def hosts(fmu_dir, tmp_path_factory):
     return root
 
 
+def untimed(stderr):
+    """The host's messages without its timing line ("host: N steps in S s")."""
+    return "\n".join(line for line in stderr.splitlines() if not line.startswith("host: "))
+
+
 def host_args(root, topath, r, n=1500):
     args, vrs = [], {}
     for ident in IDS:
@@ -109,7 +114,7 @@ def test_the_win64_host_under_wine_equals_the_linux_run(hosts, wine, r):
                          capture_output=True, text=True, timeout=120, env=wine)
     if r != r:                                       # a NaN setpoint: refused the same way
         assert lin.returncode == win.returncode == 1
-        assert "inputs must be finite" in lin.stderr and win.stderr == lin.stderr
+        assert "inputs must be finite" in lin.stderr and untimed(win.stderr) == untimed(lin.stderr)
         return
     assert lin.returncode == 0, lin.stderr[-2000:]
     assert win.returncode == 0, win.stderr[-2000:]
@@ -130,4 +135,4 @@ def test_a_bad_parameter_is_refused_under_wine_as_on_linux(hosts, wine):
     win = subprocess.run([WINE64, winpath(hosts / "fmi2_host.exe")] + args(winpath),
                          capture_output=True, text=True, timeout=120, env=wine)
     assert lin.returncode == win.returncode == 1
-    assert "communicationStepSize" in lin.stderr and win.stderr == lin.stderr
+    assert "communicationStepSize" in lin.stderr and untimed(win.stderr) == untimed(lin.stderr)
