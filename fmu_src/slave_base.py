@@ -24,7 +24,7 @@ from pythonfmu import Boolean, Integer, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
 
 from maglev_core import SampleClock
-from maglev_core.plant import NonFiniteState
+from maglev_core.plant import GapClosed, NonFiniteState
 from maglev_core.parameters import build_controller, build_plant, num
 
 __all__ = ["controller_class", "plant_class", "hold_module_globals", "TableSlave", "DEFAULT_EXPERIMENT", "AUTHOR", "VERSION"]
@@ -415,34 +415,48 @@ class PlantSlave(TableSlave):
         iface = self.INTERFACE
         self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
         self._y, self._x = iface.vrs("y"), iface.vrs("x")
-        self._ud = list(zip(self._u, self._d))
-        self._xyn = list(zip(self._x, self._y, self._n))
+        self._at_stop = iface.slot(("at_stop",))
 
     def _initialize(self, commit=True):
         plant = build_plant(self.INTERFACE, self.values)
-        self._outputs(plant.x)
+        self._outputs(plant)
         if commit:
             self.plant = plant
 
     def internal_state(self):
-        return None if self.plant is None else {"x": list(self.plant.x)}
+        if self.plant is None:
+            return None
+        return {"x": list(self.plant.x), "history": [list(x) for x in self.plant.history],
+                "at_stop": self.plant.at_stop}
 
     def checked_internal(self, values, internal):
         if internal is None:
             return {"plant": None}
         plant = build_plant(self.INTERFACE, values)
-        x = internal.get("x") if isinstance(internal, dict) else None
-        if not (isinstance(x, list) and len(x) == plant.n and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x)):
+        if not isinstance(internal, dict) or set(internal) != {"x", "history", "at_stop"}:
+            raise ValueError("internal: expected x, history and at_stop")
+        finite = lambda x: (isinstance(x, list) and len(x) == plant.n and all(  # noqa: E731
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x))
+        x, history = internal["x"], internal["history"]
+        if not finite(x):
             raise ValueError(f"x: expected {plant.n} finite numbers")
+        if not (isinstance(history, list) and len(history) == plant.delay and all(map(finite, history))):
+            raise ValueError(f"history: expected {plant.delay} states of {plant.n} finite numbers "
+                             "(the delay line)")
+        if not isinstance(internal["at_stop"], bool):
+            raise ValueError("at_stop: expected true or false")
         plant.x = [float(v) for v in x]
+        plant.history = [[float(v) for v in h] for h in history]
+        plant.at_stop = internal["at_stop"]
         return {"plant": plant}
 
-    def _outputs(self, x):
+    def _outputs(self, plant):
         values = self.values
-        for (vr_x, vr_y, vr_n), xj in zip(self._xyn, x):
+        y = plant.measured([values[vr] for vr in self._n])
+        for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
             values[vr_x] = xj
-            values[vr_y] = xj + values[vr_n]
+            values[vr_y] = yj
+        values[self._at_stop] = 1.0 if plant.at_stop else 0.0
 
     def _step(self, t, h):
         self.check_step(t, h)
@@ -450,18 +464,24 @@ class PlantSlave(TableSlave):
             raise RuntimeError("fmi2DoStep before initialization ended")
         names = self.INTERFACE.variables
         values = self.values
-        u = [values[a] + values[b] for a, b in self._ud]
-        if not all(map(math.isfinite, u)) or not all(map(math.isfinite, (values[vr] for vr in self._n))):
+        u = [values[a] for a in self._u]
+        d = [values[b] for b in self._d]
+        f = [a + b for a, b in zip(u, d)]
+        if not all(map(math.isfinite, f)) or not all(map(math.isfinite, (values[vr] for vr in self._n))):
             for vrs in (self._u, self._d, self._n):
                 self._inputs(vrs, names)             # raises naming the inputs
-            raise ValueError(f"the force u + d is not finite ({u})")
+            raise ValueError(f"the force u + d is not finite ({f})")
         try:
-            x = self.plant.step(u, h)
+            self.plant.step(u, h, d)
         except NonFiniteState as exc:
             raise ValueError(f"the state {names[self._x[exc.index]].name} is not finite after the "
                              f"step ({num(exc.value)}): the step of {h:g} s is too long for this "
                              "plant, or its input too large") from None
-        self._outputs(x)
+        except GapClosed as exc:
+            raise ValueError(f"force_model 1: the air gap of actuator {exc.index + 1} closed in "
+                             f"the step (g/gap = {num(exc.ratio)}): the stage hit the magnet "
+                             "(travel beyond the gap)") from None
+        self._outputs(self.plant)
         self.t_next = t + h
 
 

@@ -53,8 +53,9 @@ def _write_flavour(fmu_dir, out, flavour, suffix, paths):
     for inst, base in INSTANCES.items():
         model = base + suffix
         fmu = Fmu(paths[inst], inst)
-        names = [v.name for v in fmu.md.modelVariables]
-        kinds = {v.name: v.causality for v in fmu.md.modelVariables}
+        names = [v.name for v in fmu.md.modelVariables if v.type == "Real"]
+        # the master records Reals (a Boolean output, the plant's at_stop, is left out)
+        kinds = {v.name: v.causality for v in fmu.md.modelVariables if v.type == "Real"}
         inputs = {v: loop[f"{inst}.{v}"] for v in names
                   if kinds[v] == "input" and f"{inst}.{v}" in loop.columns}
         alone = run([fmu], [], {(inst, k): v for k, v in inputs.items()}, sc.h, n,

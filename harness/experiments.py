@@ -51,6 +51,8 @@ class Experiment:
     ``summary.json``. ``figures`` are ``(file stem, heading)`` of the PNGs (and
     CSVs) it writes, in the report's order. ``publish(result)`` optionally
     returns further top-level summary keys (aliases other tools read).
+    ``beyond``: not a reproduction of the paper but a question it leaves open (the
+    report sets these apart, in its section "Beyond the paper").
     """
 
     name: str
@@ -59,6 +61,7 @@ class Experiment:
     claims: tuple = ()
     figures: tuple = ()
     publish: Optional[Callable[[dict], dict]] = None
+    beyond: bool = False
 
     def __call__(self, ctx):
         return self.run(ctx)

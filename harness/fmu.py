@@ -249,12 +249,14 @@ class Fmu:
                            self.last_reason()) from None
 
     def get(self, names):
-        """Values of Real or Integer variables, by name, as a list."""
+        """Values of Real, Integer or Boolean variables, by name, as a list."""
         out = []
         for name in names:
             var = self.variables[name]
             if var.type == "Real":
                 out.append(self._slave.getReal([var.valueReference])[0])
+            elif var.type == "Boolean":
+                out.append(bool(self._slave.getBoolean([var.valueReference])[0]))
             else:
                 out.append(self._slave.getInteger([var.valueReference])[0])
         return out

@@ -885,6 +885,11 @@ experiment(
                   _monte_carlo_claim),))
 
 
+# -- beyond the paper: saturation, the nonlinear force, delay and quantization ------------------
+
+from . import beyond  # noqa: E402,F401  (adds its experiments, after the reproduction's)
+
+
 # -- running them ------------------------------------------------------------------------------
 
 def context(fmu_dir, out, flavour="python", options=None):

@@ -28,15 +28,17 @@ def _experiments(experiments):
     return experiments
 
 
-def claims(s, experiments=None):
+def claims(s, experiments=None, beyond=None):
     """Rows ``(section, claim, paper, ours, verdict)`` from the summary ``s``.
 
     Each experiment in ``s`` gives the rows of its claims (``experiments``: the
-    name -> Experiment table, default :data:`harness.paper.EXPERIMENTS`).
+    name -> Experiment table, default :data:`harness.paper.EXPERIMENTS`);
+    ``beyond``: None for all, False for the reproduction's rows only, True for
+    the rows of the experiments beyond the paper only.
     """
     rows = []
     for name, exp in _experiments(experiments).items():
-        if name in s:
+        if name in s and (beyond is None or exp.beyond == beyond):
             rows += exp.rows(s[name])
     return rows
 
@@ -64,12 +66,26 @@ def write_report(out, summary, experiments=None):
              "python-control on the gains read back from the controller FMU). "
              "Data: `summary.json` and one CSV per figure.", "",
              "| where | claim | paper | ours | verdict |", "|---|---|---|---|---|"]
-    for row in claims(summary, experiments):
+    for row in claims(summary, experiments, beyond=False):
         lines.append("| " + " | ".join(str(c).replace("|", "/") for c in row) + " |")
     lines += ["", "Notes:", ""]
     lines += [note.format(rest=REST_RATIO, sigma=NOISE_SIGMA * 1e9) for note in NOTES] + [""]
-    for exp in experiments.values():
-        for name, title in exp.figures:
-            if (out / f"{name}.png").exists():
-                lines += [f"## {title}", "", f"![{title}]({name}.png)", ""]
+    further = claims(summary, experiments, beyond=True)
+    if further:
+        lines += ["# Beyond the paper", "",
+                  "Questions the paper leaves open, asked of the same FMUs with their realism "
+                  "parameters (actuator limit and anti-windup, hard stops, the electromagnetic "
+                  "force law, measurement delay and quantization). Not a reproduction: the "
+                  "verdicts say what we found.", "",
+                  "| where | question | paper | ours | finding |", "|---|---|---|---|---|"]
+        for row in further:
+            lines.append("| " + " | ".join(str(c).replace("|", "/") for c in row) + " |")
+        lines.append("")
+    for part in (False, True):
+        for exp in experiments.values():
+            if exp.beyond != part:
+                continue
+            for name, title in exp.figures:
+                if (out / f"{name}.png").exists():
+                    lines += [f"## {title}", "", f"![{title}]({name}.png)", ""]
     (out / "report.md").write_text("\n".join(lines))

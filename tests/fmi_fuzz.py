@@ -745,22 +745,29 @@ VALID = {
         "xm0_pos": ("lin", -2e-3, 2e-3), "xm0_vel": ("lin", -1e-2, 1e-2),
         "q_int_track": ("log", 1e6, 1e10), "switch_time": ("lin", 0.0, 0.1),
         "ramp_time": ("lin", 0.0, 0.1), "reset_band": ("lin", 0.005, 0.5),
+        "u_max": ("set", [float("inf"), 5.0, 20.0]), "anti_windup": ("set", [0, 1]),
     },
     "plant": {
         "a11": _rel(0.8, 1.2), "a21": _rel(0.8, 1.2), "b2": _rel(0.8, 1.2),
         "x0_pos": ("lin", -2e-3, 2e-3), "x0_vel": ("lin", -1e-2, 1e-2),
+        "u_max": ("set", [float("inf"), 0.5]), "travel": ("set", [2.5e-3, 1e-4, float("inf")]),
     },
     "generic": {},
 }
 NAN, INF = float("nan"), float("inf")
+#: Limits: +INF (no limit) is valid, their start value.
+LIMITS = {"u_max", "travel"}
 #: Known-invalid values: fmi2ExitInitializationMode must return fmi2Error.
 INVALID = {
     "controller": {
         "r_u": [-1.0, 0.0], "Ts": [0.0, -2e-4, NAN, 1e4], "mode": [7, -1, 4], "design": [2],
         "q_pos": [-1.0], "q_vel": [-1.0], "reset_band": [0.0, 1.5], "switch_time": [-1.0],
         "ramp_time": [-1.0], "q_int": [NAN, INF], "a21": [NAN, -INF], "xm0_pos": [NAN],
+        "u_max": [0.0, -5.0, NAN, -INF], "anti_windup": [2, -1],
     },
-    "plant": {"a21": [NAN, INF], "b2": [NAN], "x0_pos": [INF, NAN], "x0_vel": [-INF]},
+    "plant": {"a21": [NAN, INF], "b2": [NAN], "x0_pos": [INF, NAN], "x0_vel": [-INF],
+              "u_max": [0.0, -1.0, NAN], "travel": [0.0, -1e-3, NAN, -INF], "delay": [-1, 1001],
+              "force_model": [2, -1], "res_pos": [-1e-9, INF], "gap": [0.0, INF], "F_bias": [-1.0]},
     "generic": {},
 }
 #: Input scales (the generator draws N(0, scale)).
@@ -782,7 +789,7 @@ def validity(fmu, var, value):
     """True (valid), False (known invalid) or None (unknown) for a parameter value."""
     if value is None:
         return None
-    if var.type == "Real" and not finite(value):
+    if var.type == "Real" and not finite(value) and not (var.name in LIMITS and value == INF):
         return False
     if any(same(value, bad) for bad in INVALID[fmu.kind].get(var.name, [])):
         return False
@@ -1185,7 +1192,9 @@ class Judge:
         A = np.array([[self.value_of("a11"), self.value_of("a12")],
                       [self.value_of("a21"), self.value_of("a22")]], dtype=float)
         B = np.array([self.value_of("b1"), self.value_of("b2")], dtype=float)
-        w = inputs["u"] + inputs["d"]
+        u_max = self.value_of("u_max")
+        u = inputs["u"] if u_max is None or not math.isfinite(inputs["u"]) else min(max(inputs["u"], -u_max), u_max)
+        w = u + inputs["d"]
         noise = np.array([inputs["n_pos"], inputs["n_vel"]])
         either = lambda why, x=None: Expect(  # noqa: E731
             (OK, ERROR), "either", why,
@@ -1212,6 +1221,12 @@ class Judge:
             y = xn + noise
         if not np.all(np.isfinite(xn)):
             return self._err("refusal", "state not finite after the step")
+        travel = self.value_of("travel")
+        if travel is not None and math.isfinite(travel) and abs(xn[0]) >= travel:
+            # a hard stop: at +-travel and at rest there (x_vel = dx/dt - a11 x = -a11 x)
+            pos = math.copysign(travel, xn[0])
+            xn = np.array([pos, -A[0, 0] * pos / A[0, 1]]) if A[0, 1] != 0 else np.array([pos, xn[1]])
+            y = xn + noise
         if np.max(np.abs(xn)) > 1e300 or not np.all(np.isfinite(y)) or np.max(np.abs(y)) > 1e300:
             return either("state near overflow", [float(v) for v in xn])
         return self._ok(self._stepped(t, h, [float(v) for v in xn]))

@@ -33,7 +33,8 @@ def paper(fmu_dir, tmp_path_factory):
 
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise", "alternatives_step",
-           "alternatives_load", "alternatives_load_after_step", "robustness", "monte_carlo")
+           "alternatives_load", "alternatives_load_after_step", "robustness", "monte_carlo",
+           "saturation", "nonlinear", "sensing")
 
 
 def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
@@ -47,7 +48,9 @@ def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
 def test_every_experiment_is_one_object_with_its_claims_and_figures():
     """An experiment carries its run, its claims (paper's value, verdict) and its figures."""
     assert list(EXPERIMENTS) == ["fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise",
-                                 "alternatives", "robustness", "monte_carlo"]
+                                 "alternatives", "robustness", "monte_carlo",
+                                 "saturation", "nonlinear", "sensing"]
+    assert [n for n, e in EXPERIMENTS.items() if e.beyond] == ["saturation", "nonlinear", "sensing"]
     figures = []
     for name, exp in EXPERIMENTS.items():
         assert isinstance(exp, Experiment) and exp.name == name and exp.title and callable(exp.run)
@@ -70,10 +73,16 @@ def test_the_report_rows_are_the_experiments_claims(paper):
             judged = c.judge(s[name])
             if judged is not None:
                 expected.append((c.where, c.claim, c.paper, *judged))
-    assert rows == expected and len(rows) == 18
+    assert rows == expected and len(rows) == 24
     report = (out / "report.md").read_text()
     for row in rows:
         assert "| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" in report
+    # the questions beyond the paper stand apart, after the reproduction's table
+    head, beyond = report.split("# Beyond the paper", 1)
+    assert sum(r[0] == "beyond" for r in rows) == 6
+    for row in rows:
+        line = "| " + " | ".join(str(c).replace("|", "/") for c in row) + " |"
+        assert line in (beyond if row[0] == "beyond" else head)
 
 
 def test_adding_an_experiment_is_adding_one_object(fmu_dir, tmp_path):
@@ -272,3 +281,58 @@ def test_the_monte_carlo_row_equals_single_runs_of_its_plants(paper, fmu_dir):
     assert p99 == pytest.approx(np.percentile(overshoot, 99), rel=1e-12)
     assert top == max(overshoot)
     assert p99 < mc["lq_1e12"]["overshoot_pct_p50_p90_p99_max"][0]
+
+
+# -- beyond the paper ---------------------------------------------------------------------------
+
+def test_saturation_anti_windup_and_the_governor(paper):
+    from harness.beyond import TRAVEL, U_MAX
+
+    _, s = paper
+    st = s["saturation"]["steps"]
+    for step, v in st.items():
+        assert v["unlimited_u_peak_N"] > U_MAX                  # every step does saturate
+        lq_on, lq_off = v["lq_1e12"]["anti_windup"], v["lq_1e12"]["no_anti_windup"]
+        assert lq_on["xi_peak_m_s"] < 0.7 * lq_off["xi_peak_m_s"], step
+        for label in v:
+            if label.startswith(("lq", "multi", "switch", "reset")):
+                for m in v[label].values():
+                    assert m["u_peak"] <= U_MAX and m["peak_m"] <= TRAVEL * (1 + 1e-12)   # the stop, to rounding
+    assert st["1mm"]["lq_1e12"]["anti_windup"]["overshoot_pct"] < 0.7 * st["1mm"]["lq_1e12"]["no_anti_windup"]["overshoot_pct"]
+    # 2 mm without anti-windup: the overshoot is cut by the stop, and it stays there longer
+    assert st["2mm"]["lq_1e12"]["no_anti_windup"]["time_at_stop_s"] > 20 * st["2mm"]["lq_1e12"]["anti_windup"]["time_at_stop_s"]
+    # a setpoint at the stop without anti-windup: the integral winds against the stop for good
+    assert abs(st["travel"]["lq_1e12"]["no_anti_windup"]["u_end_N"]) == U_MAX
+    assert abs(st["travel"]["lq_1e12"]["anti_windup"]["u_end_N"]) < U_MAX
+    # multiscale: eq. 18 holds under saturation below the stops, no stop hit, little overshoot
+    for step in ("1mm", "2mm"):
+        ms = st[step]["multiscale"]["anti_windup"]
+        assert ms["xi_peak_m_s"] < 1e-15 and ms["time_at_stop_s"] == 0 and ms["overshoot_pct"] < 3
+        assert ms["time_saturated_s"] > 0                       # it rides the limit
+        assert ms["model_peak_m"] <= ms["peak_m"] * (1 + 1e-9)  # the model is what the stage did
+
+
+def test_nonlinear_error_is_cubic_and_breaks_between_1_and_2_mm(paper):
+    _, s = paper
+    r = s["nonlinear"]
+    d = {k: v["deviation"] for k, v in r["steps"].items()}
+    # push-pull force odd in the gap: the normalized error grows as the step squared
+    for sign in "+-":
+        assert d[f"{sign}1e-05"] / d[f"{sign}1e-06"] == pytest.approx(100, rel=0.02)
+        assert d[f"{sign}0.0001"] / d[f"{sign}1e-05"] == pytest.approx(100, rel=0.02)
+    assert d["+1e-07"] < 1e-9 and d["+0.001"] < 0.01 < d["+0.002"]
+    assert 1e-3 < r["break_up_m"] < 2e-3 and 1e-3 < r["break_down_m"] < 2e-3
+
+
+def test_delay_and_quantization(paper):
+    _, s = paper
+    c = s["sensing"]["cases"]
+    assert abs(c["ideal"]["hold_error_max_m"]) < 1e-15 and abs(c["delay 1"]["hold_error_max_m"]) < 1e-15
+    for case in ("res 1 nm", "delay 1 + res 1 nm"):
+        # setpoint 0.3 nm above a level: the stage hunts at the rounding threshold, level + q/2
+        assert c[case]["hold_error_mean_m"] == pytest.approx(0.5e-9 - s["sensing"]["hold_offset_m"], abs=0.05e-9)
+        assert c[case]["hold_error_pp_m"] > 0
+    assert c["delay 1"]["load_peak_m"] > c["ideal"]["load_peak_m"]
+    assert c["res 1 nm"]["load_peak_m"] == pytest.approx(c["ideal"]["load_peak_m"], rel=1e-3)
+    for case in c:
+        assert c[case]["jitter_rms_m"] == pytest.approx(c["ideal"]["jitter_rms_m"], rel=0.1)

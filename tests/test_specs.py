@@ -63,11 +63,18 @@ def test_the_interface_follows_the_structured_naming_convention():
     assert len(names) == len(set(names))
     assert names[:q] == [f"r[{i}]" for i in range(1, q + 1)]
     assert len(c.variables) == (q + n + r + n + q + 2 + n * n + n * r + q * n + 2 * (n + q) ** 2
-                                + r * r + 1 + n + 3 + r * n + r * q + n * q + r * q)
-    assert [v.name for v in p.variables][:r] == [f"u[{k}]" for k in range(1, r + 1)]
+                                + r * r + 1 + n + 3 + r * n + r * q + n * q + r * q + r + 1)
+    assert names[-r - 1:] == [f"u_max[{k}]" for k in range(1, r + 1)] + ["anti_windup"]
+    pnames = [v.name for v in p.variables]
+    assert pnames[:r] == [f"u[{k}]" for k in range(1, r + 1)]
+    # the first version's plant variables, then u_max, travel, P, res, delay, force_model, gap,
+    # F_bias, G and the Boolean output at_stop
+    assert len(pnames) == (r + r + n + n + n + n * n + n * r + n + r + q + q * n + n + 1 + 1 + r
+                           + r + r * n + 1)
+    assert pnames[-1] == "at_stop" and p.variables[-1].type == "Boolean"
     units = {v.name: v.unit for v in c.variables}
     assert units["A[2,1]"] == "1/s2" and units["y[8]"] == "rad/s" and units["u[1]"] == "N"
-    assert units["K_I[1,1]"] == units["Q[1,1]"] or True       # every variable has a unit
+    assert units["u_max[1]"] == "N" and {v.name: v.unit for v in p.variables}["travel[4]"] == "rad"
     assert all(v.unit for v in c.variables if v.type == "Real" and v.name != "reset_band")
 
 

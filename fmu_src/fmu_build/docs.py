@@ -34,7 +34,8 @@ def variable_table(iface):
              "| vr | name | causality | type | unit | start | description |",
              "|---|---|---|---|---|---|---|"]
     for vr, v in enumerate(iface.variables):
-        start = "" if v.start is None else f"{v.start:.10g}" if isinstance(v.start, float) else v.start
+        start = "" if v.start is None else ("INF" if v.start == float("inf") else f"{v.start:.10g}") \
+            if isinstance(v.start, float) else v.start
         lines.append(f"| {vr} | `{_cell(v.name)}` | {v.causality} | {v.type} | {_cell(v.unit or '')} "
                      f"| {start} | {_cell(v.description)} |")
     return "\n".join(lines) + "\n"

@@ -23,6 +23,8 @@ ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
          "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
          "ModelStructure")
 
+#: Python's spellings of the special doubles -> xs:double's (a limit's start value is INF).
+_XS_DOUBLE = {"inf": "INF", "-inf": "-INF", "nan": "NaN"}
 #: Keys of the design problem the controller's calculated parameters depend on.
 _DESIGN_KEYS = {"A", "B", "Cp", "Q", "R", "Ts", "design"}
 
@@ -53,6 +55,8 @@ def complete(xml_bytes, iface):
         if real is not None and var.unit:
             real.set("unit", var.unit)
             used.add(var.unit)
+        if real is not None and real.get("start") in _XS_DOUBLE:      # Python's 'inf': xs:double's INF
+            real.set("start", _XS_DOUBLE[real.get("start")])
     unit_defs = ET.Element("UnitDefinitions")
     for name in sorted(used):
         unit = ET.SubElement(unit_defs, "Unit", name=name)

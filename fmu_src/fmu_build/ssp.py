@@ -51,8 +51,9 @@ def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_ti
             kind = sv.get("causality")
             if kind == "output" or (kind == "input" and (inst, sv.get("name")) in connected):
                 con = ET.SubElement(conns, q(SSD, "Connector"), name=sv.get("name"), kind=kind)
-                unit = sv.find("Real").get("unit")
-                ET.SubElement(con, q(SSC, "Real"), **({"unit": unit} if unit else {}))
+                typed = next(iter(sv))                  # Real, Integer or Boolean
+                unit = typed.get("unit")
+                ET.SubElement(con, q(SSC, typed.tag), **({"unit": unit} if unit else {}))
         values = parameters.get(inst)
         if values:
             binding = ET.SubElement(ET.SubElement(comp, q(SSD, "ParameterBindings")),

@@ -81,6 +81,33 @@ MODE_TABLE = {
 MODES = {value: description for value, (_, _, description) in MODE_TABLE.items()}
 
 
+#: The reference governor looks ahead until the model's closed loop has decayed to this
+#: fraction (``rho^N <= GOVERNOR_DECAY``), at most ``GOVERNOR_MAX`` samples, then its steady state.
+GOVERNOR_DECAY, GOVERNOR_MAX = 1e-4, 4000
+
+
+def governor_rows(Ad, Bd, K_C, F):
+    """``(H, G)``: the model's own command ``j`` samples ahead with its setpoint held,
+    ``u_m(j) = H_j x_m + G_j r_m``, stacked for ``j = 0 .. N-1`` and the steady state (rows
+    ``(N+1) r``). The model: ``x_m[k+1] = Am x_m + Bd F r_m``, ``Am = Ad - Bd K_C``."""
+    Am = Ad - Bd @ K_C
+    n = Am.shape[0]
+    rho = float(np.max(np.abs(np.linalg.eigvals(Am)))) if n else 0.0
+    N = GOVERNOR_MAX if rho >= 1.0 else max(1, min(GOVERNOR_MAX, math.ceil(
+        math.log(GOVERNOR_DECAY) / math.log(rho)) if rho > 0.0 else 1))
+    H, G = [], []
+    P, S = np.eye(n), np.zeros((n, F.shape[1]))      # Am^j and sum_(i<j) Am^i Bd F
+    BF = Bd @ F
+    for _ in range(N):
+        H.append(-K_C @ P)
+        G.append(F - K_C @ S)
+        S = Am @ S + BF
+        P = Am @ P
+    H.append(np.zeros_like(K_C))
+    G.append(F - K_C @ np.linalg.solve(np.eye(n) - Am, BF))
+    return np.vstack(H), np.vstack(G)
+
+
 def law_matrices(A, B, Cp, design: PIDesign, Ts, mode):
     """Matrices ``(As, Bs, Cu, Du)`` of the sampled law in state ``[x_m; xi]``.
 
@@ -119,9 +146,13 @@ class SampledLaw:
         As in :func:`law_matrices`.
     xm0 : array_like, shape (n,)
         Initial reference-model state.
+    u_max : array_like, shape (r,), optional
+        Command limits, ``|u| <= u_max`` (default infinite: no limit); see :meth:`_limit`.
+    anti_windup : int, optional
+        1 (default): conditional integration while a command is saturated; 0: none.
     """
 
-    def __init__(self, A, B, Cp, design, Ts, mode, xm0):
+    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1):
         As, Bs, Cu, Du = law_matrices(A, B, Cp, design, Ts, mode)
         self.mode = mode
         self.Ts = float(Ts)
@@ -131,15 +162,116 @@ class SampledLaw:
         M = np.block([[Cu, Du], [As, Bs]])
         self._rows = tuple(tuple(row) for row in M.tolist())
         self._matvec = matvec(self._rows)           # out = M [s; w], compiled once
+        self.u_max = [math.inf] * self.r if u_max is None else [float(v) for v in u_max]
+        self.limited = any(math.isfinite(v) for v in self.u_max)
+        self.anti_windup = bool(anti_windup)
+        n, r, p = self.n, self.r, self.p
+        # the reference model's own command u_m = u_R + K_C (x_R - x_m), and Bd, K_I for
+        # the saturation (only used when a limit is finite)
+        F = design.N_u + design.K_C @ design.N_x
+        self._model_u = matvec(np.hstack([-design.K_C, np.zeros((r, p)), F, np.zeros((r, n))]).tolist())
+        self._feedforward = matvec(F.tolist())
+        Ad, Bd = zoh(A, B, Ts)
+        self._bd = tuple(tuple(row) for row in Bd.tolist())
+        if self.limited:
+            self._H, self._G = governor_rows(Ad, Bd, design.K_C, F)
+        self._ki = tuple(tuple(row) for row in np.asarray(design.K_I, dtype=float).tolist())
+        self._cp0 = tuple(tuple(row) for row in as_matrix("C'", Cp).tolist())
         self.reset()
 
+    def _govern(self, w):
+        """The reference model's setpoint, by a scalar reference governor (Gilbert and
+        Kolmanovsky): from the previous one, the largest step ``lam`` in [0, 1] toward ``r``
+        such that, were ``r_m`` held from now on, the model's own command ``u_m = F r_m -
+        K_C x_m`` would stay within ``+-u_max`` at every future sample (:func:`governor_rows`:
+        the samples of the model's settling, and its steady state). Holding the previous
+        ``r_m`` (``lam = 0``) is always admissible, so the model never needs more than its
+        limits: it stays a trajectory the plant can follow. Clipping ``u_m`` alone is not
+        enough for an open-loop unstable plant: a model driven by a clipped command can leave
+        the region its limits can bring it back from (the maglev, 2-mm step at u_max = 5 N:
+        the model at 70 m after 0.3 s). Returns ``w`` with ``r_m`` in place of ``r``."""
+        p = self.p
+        r, g = w[:p], self.r_gov
+        d = [a - b for a, b in zip(r, g)]
+        if any(d):
+            xm = np.array(self.s[:self.n])
+            a = self._H @ xm + self._G @ np.array(g)          # u_m(j) at lam = 0
+            b = self._G @ np.array(d)                          # its change per unit lam
+            m = np.tile(self.u_max, len(a) // self.r)
+            lam = 1.0
+            # a prediction beyond its limit already (by rounding, at an active limit) gives
+            # lam = 0 when the step would push it further: no jump where a crosses the limit
+            up = (b > 0.0) & (a + b > m)
+            down = (b < 0.0) & (a + b < -m)
+            if up.any():
+                lam = min(lam, float(np.min((m[up] - a[up]) / b[up])))
+            if down.any():
+                lam = min(lam, float(np.min((-m[down] - a[down]) / b[down])))
+            lam = max(0.0, lam)
+            g = r if lam == 1.0 else [x + lam * y for x, y in zip(g, d)]
+            self.r_gov = list(g)
+        return list(g) + list(w[p:])
+
+    def _limit(self, z, u, s_next, ki):
+        """The saturation of a sample (law-independent; ``z = [s; w]``, ``u`` the command and
+        ``s_next`` the next state of the linear law, ``ki`` the integral gain in use):
+
+        * the reference model is driven by the governed setpoint ``r_m`` (:meth:`_govern`) and
+          by its own command limited to ``u_max`` where even that exceeds it, so it stays a
+          trajectory the plant can follow: ``x_m[k+1] = Ad x_m + Bd sat(u_m)``;
+        * the command is ``sat(u)``;
+        * anti-windup by conditional integration: if a command is saturated and the new
+          integral would move it further into its limit (``-K_I (xi[k+1] - xi[k])`` of the
+          same sign as the excess), the integral keeps its value. It needs no tuning (back-
+          calculation needs a tracking time constant), and leaves the multiscale law, whose
+          integral is near zero while tracking, as it is.
+
+        Returns ``(sat(u), s_next)``.
+        """
+        n, lim = self.n, self.u_max
+        um = self._model_u(z)              # z carries r_m (mode 1, or the model's own z)
+        dm = [min(max(v, -m), m) - v for v, m in zip(um, lim)]
+        if any(dm):
+            for j, row in enumerate(self._bd):
+                acc = s_next[j]
+                for b, d in zip(row, dm):
+                    acc += b * d
+                s_next[j] = acc
+        sat = [min(max(v, -m), m) for v, m in zip(u, lim)]
+        if self.anti_windup and sat != u:
+            dxi = [a - b for a, b in zip(s_next[n:], self.s[n:])]
+            for v, m, row in zip(u, lim, ki):
+                du = 0.0
+                for k_i, d in zip(row, dxi):
+                    du -= k_i * d
+                if (v > m and du > 0.0) or (v < -m and du < 0.0):
+                    s_next[n:] = self.s[n:]
+                    break
+        return sat, s_next
+
     #: Attributes that make up the stepper's state (see :meth:`get_state`).
-    STATE = ("s", "u")
+    STATE = ("s", "u", "r_gov")
 
     def reset(self):
-        """Back to ``x_m = xm0``, ``xi = 0``, ``u = 0`` (no command before the first sample)."""
+        """Back to ``x_m = xm0``, ``xi = 0``, ``u = 0`` (no command before the first sample),
+        the governed setpoint at the model's output."""
         self.s = list(self.s0)
         self.u = [0.0] * self.r
+        self.r_gov = [sum(map(mul, row, self.s0[:self.n])) for row in self._cp0]
+
+    def _linear(self, w):
+        """``(z, z_m, out)`` of a sample: the linear law's ``out = M z``, ``z = [s; w]``; with a
+        limit the model runs on the governed setpoint (``z_m``), and in mode 1 so does the
+        command (the plant follows the model)."""
+        z = self.s + w
+        if not self.limited:
+            return z, z, self._matvec(z)
+        z_m = self.s + self._govern(w)
+        if self.mode == MULTISCALE:
+            return z_m, z_m, self._matvec(z_m)
+        out = self._matvec(z)
+        out[self.r:self.r + self.n] = self._matvec(z_m)[self.r:self.r + self.n]
+        return z, z_m, out
 
     def get_state(self):
         """The whole state as a dict of JSON-serializable copies."""
@@ -161,7 +293,7 @@ class SampledLaw:
 
     def _checked(self, key, value):
         number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
-        sizes = {"s": self.n + self.p, "u": self.r, "r_prev": self.p}
+        sizes = {"s": self.n + self.p, "u": self.r, "r_prev": self.p, "r_gov": self.p}
         if key in sizes:
             if not (isinstance(value, list) and len(value) == sizes[key] and all(map(number, value))):
                 raise DesignError(f"law state: {key} must be {sizes[key]} finite numbers")
@@ -192,9 +324,11 @@ class SampledLaw:
 
         Updates the state to ``s[k+1]`` and returns ``u[k]`` (a list of r floats).
         """
-        out = self._matvec(self.s + w)
-        self.u = out[:self.r]
-        self.s = out[self.r:]
+        z, z_m, out = self._linear(w)
+        u, s_next = out[:self.r], out[self.r:]
+        if self.limited:
+            u, s_next = self._limit(z_m, u, s_next, self._ki)
+        self.u, self.s = u, s_next
         return self.u
 
 
@@ -207,9 +341,9 @@ class _SwitchingLaw(SampledLaw):
 
     STATE = SampledLaw.STATE + ("r_prev", "step_size", "since")
 
-    def __init__(self, A, B, Cp, design, Ts, mode, xm0):
+    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1):
         self._cp = _rows(as_matrix("C'", Cp))
-        super().__init__(A, B, Cp, design, Ts, mode, xm0)
+        super().__init__(A, B, Cp, design, Ts, mode, xm0, u_max, anti_windup)
 
     def reset(self):
         super().reset()
@@ -257,8 +391,9 @@ class GainSwitchingLaw(_SwitchingLaw):
 
     STATE = _SwitchingLaw.STATE + ("lam",)
 
-    def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time):
-        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0)
+    def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time, u_max=None,
+                 anti_windup=1):
+        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0, u_max, anti_windup)
         _, _, Cu, Du = law_matrices(A, B, Cp, track, Ts, CONVENTIONAL)
         self._track_u = matvec(_rows(np.hstack([Cu, Du])))
         self._ki_track = np.array(track.K_I, dtype=float)
@@ -291,14 +426,15 @@ class GainSwitchingLaw(_SwitchingLaw):
         if lam != self.lam:
             self._bumpless(lam)
             self.lam = lam
-        z = self.s + w
-        out = self._matvec(z)
-        u = out[:self.r]
+        z, z_m, out = self._linear(w)
+        u, s_next = out[:self.r], out[self.r:]
         if lam < 1.0:
             u_t = self._track_u(z)
             u = [(1.0 - lam) * a + lam * b for a, b in zip(u_t, u)]
-        self.u = u
-        self.s = out[self.r:]
+        if self.limited:
+            ki = ((1.0 - lam) * self._ki_track + lam * self._ki_main).tolist()
+            u, s_next = self._limit(z_m, u, s_next, ki)
+        self.u, self.s = u, s_next
         return self.u
 
     def reset(self):
@@ -317,9 +453,9 @@ class IntegralResetLaw(_SwitchingLaw):
 
     STATE = _SwitchingLaw.STATE + ("frozen",)
 
-    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band):
+    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band, u_max=None, anti_windup=1):
         self.reset_band = float(reset_band)
-        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0)
+        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0, u_max, anti_windup)
 
     def reset(self):
         super().reset()
@@ -333,9 +469,11 @@ class IntegralResetLaw(_SwitchingLaw):
             y, r = w[self.p:], w[:self.p]
             err = max(abs(sum(map(mul, row, y)) - ri) for row, ri in zip(self._cp, r))
             self.frozen = err > self.reset_band * self.step_size
-        out = self._matvec(self.s + w)
-        self.u = out[:self.r]
-        self.s = out[self.r:]
+        z, z_m, out = self._linear(w)
+        u, s_next = out[:self.r], out[self.r:]
+        if self.limited:
+            u, s_next = self._limit(z_m, u, s_next, self._ki)
+        self.u, self.s = u, s_next
         if self.frozen:
             self.s[self.n:] = [0.0] * self.p
         return self.u

@@ -23,7 +23,7 @@ from .design import dlqr_pi, lqr_pi
 from .errors import DesignError
 from .law import GAIN_SWITCHING, INTEGRAL_RESET, MODES, GainSwitchingLaw, IntegralResetLaw, SampledLaw
 from .plant import PlantStepper
-from .spec import Interface, builtin_spec
+from .spec import INFINITE_OK, MAX_DELAY, Interface, builtin_spec
 
 __all__ = ["MAGLEV", "MAGLEV_SPEC", "CONTROLLER", "PLANT", "CONTROLLER_DEFAULTS", "PLANT_DEFAULTS",
            "TS_MIN", "TS_MAX", "MAX_TIME", "build_controller", "build_plant", "num"]
@@ -69,11 +69,31 @@ def _values(iface, params):
 
 
 def _check_finite(iface, values):
+    """Every Real parameter a finite number; a limit (u_max, travel) may also be +infinity."""
     for vr, var in enumerate(iface.variables):
         if var.causality == "parameter" and var.type == "Real":
             value = values[vr]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise DesignError(f"{var.name}: must be a finite number, got {num(value)}")
+            if var.targets[0][0] in INFINITE_OK:
+                if math.isnan(value) or value == -math.inf:
+                    raise DesignError(f"{var.name}: must be a number > 0 or INF (no limit), "
+                                      f"got {num(value)}")
+            elif not math.isfinite(value):
+                raise DesignError(f"{var.name}: must be a finite number, got {num(value)}")
+
+
+def _check_vector(iface, P, key, ok, what):
+    """Each entry of the vector ``key`` (by the variable that sets it) satisfies ``ok``."""
+    for i, value in enumerate(P[key]):
+        name = iface.element_name(key, i)
+        if name is not None and not ok(value):
+            raise DesignError(f"{name}: {what}, got {num(float(value))}")
+
+
+def _check_choice(P, key, choices, what):
+    if P[key] not in choices:
+        raise DesignError(f"{key}: must be {what}, got {num(P[key])}")
 
 
 def _check_diagonals(iface, P):
@@ -110,6 +130,7 @@ def controller_problem(iface, params):
     if P["design"] not in (CONTINUOUS, DISCRETE):
         raise DesignError(f"design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
                           f"got {num(P['design'])}")
+    _check_choice(P, "anti_windup", (0, 1), "0 (off) or 1 (conditional integration)")
     _check_finite(iface, values)
     Ts = P["Ts"]
     if not Ts > 0:
@@ -121,6 +142,7 @@ def controller_problem(iface, params):
             raise DesignError(f"{name}: must lie in [0, {MAX_TIME:g}] s, got {num(float(P[name]))}")
     if not 0.0 < P["reset_band"] < 1.0:
         raise DesignError(f"reset_band: must lie in (0, 1), got {num(float(P['reset_band']))}")
+    _check_vector(iface, P, "u_max", lambda v: v > 0, "the command limit must be > 0 (INF: no limit)")
     _check_diagonals(iface, P)
     return P
 
@@ -159,19 +181,39 @@ def build_controller(iface, params):
     P = controller_problem(iface, params)
     design = design_of(iface, P)
     mode, args = P["mode"], (P["A"], P["B"], P["Cp"], design)
+    limits = dict(u_max=P["u_max"], anti_windup=int(P["anti_windup"]))
     if mode == GAIN_SWITCHING:
         track = design_of(iface, P, "Q_track")
-        law = GainSwitchingLaw(*args, track, P["Ts"], P["xm0"], P["switch_time"], P["ramp_time"])
+        law = GainSwitchingLaw(*args, track, P["Ts"], P["xm0"], P["switch_time"], P["ramp_time"],
+                               **limits)
     elif mode == INTEGRAL_RESET:
-        law = IntegralResetLaw(*args, P["Ts"], P["xm0"], P["reset_band"])
+        law = IntegralResetLaw(*args, P["Ts"], P["xm0"], P["reset_band"], **limits)
     else:
-        law = SampledLaw(*args, P["Ts"], mode, P["xm0"])
+        law = SampledLaw(*args, P["Ts"], mode, P["xm0"], **limits)
     return law, design
+
+
+def plant_problem(iface, params):
+    """Check the plant's parameters; return its problem (key -> value). In this order:
+    ``delay`` in 0..MAX_DELAY, ``force_model`` in {0, 1}; every Real parameter finite (the
+    limits u_max and travel may be INF); u_max, travel > 0; res >= 0; gap, F_bias > 0."""
+    values = _values(iface, params)
+    P = iface.assemble(values)
+    _check_choice(P, "delay", range(MAX_DELAY + 1), f"a whole number of steps in 0..{MAX_DELAY}")
+    _check_choice(P, "force_model", (0, 1), "0 (linear) or 1 (electromagnetic)")
+    _check_finite(iface, values)
+    _check_vector(iface, P, "u_max", lambda v: v > 0, "the actuator limit must be > 0 (INF: no limit)")
+    _check_vector(iface, P, "travel", lambda v: v > 0, "the travel must be > 0 (INF: no stops)")
+    _check_vector(iface, P, "res", lambda v: v >= 0, "the sensor resolution must be >= 0 (0: off)")
+    _check_vector(iface, P, "gap", lambda v: v > 0, "the air gap must be > 0")
+    _check_vector(iface, P, "F_bias", lambda v: v > 0, "the bias force must be > 0")
+    return P
 
 
 def build_plant(iface, params):
     """Return a :class:`PlantStepper` for a plant interface (values by reference or by name)."""
-    values = _values(iface, params)
-    _check_finite(iface, values)
-    P = iface.assemble(values)
-    return PlantStepper(P["A"], P["B"], P["x0"])
+    P = plant_problem(iface, params)
+    return PlantStepper(P["A"], P["B"], P["x0"], u_max=P["u_max"], travel=P["travel"],
+                        P=P["P"], res=P["res"], delay=int(P["delay"]),
+                        force_model=int(P["force_model"]), gap=P["gap"], F_bias=P["F_bias"],
+                        G=P["G"])

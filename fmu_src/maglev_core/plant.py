@@ -2,9 +2,12 @@
 
 .. math::
 
-    \\dot x = A x + B (u + d), \\qquad y = x + n
+    \\dot x = A x + B (\\mathrm{sat}(u) + d), \\qquad y = Q(x(t - \\tau) + n)
 
-with ``A`` of shape (n, n) and ``B`` of shape (n, r).
+with ``A`` of shape (n, n) and ``B`` of shape (n, r), and what a real stage adds to the
+linear model (:class:`PlantStepper`; each off by default): the actuators' limits ``sat``,
+travel stops, a measurement delay ``tau`` of whole steps, the sensors' resolution ``Q``,
+and an electromagnetic force law whose linearization is exactly ``(A, B)``.
 """
 
 import math
@@ -15,7 +18,40 @@ from scipy.linalg import expm
 from .errors import DesignError, DimensionError
 from .kernel import matvec
 
-__all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState"]
+__all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
+           "em_force", "RK4_STEP"]
+
+#: force_model 1 is integrated by classical RK4 in ``m = ceil(h rho(A) / RK4_STEP)`` equal
+#: substeps of a communication step h (rho: spectral radius of A).
+RK4_STEP = 0.01
+
+
+class GapClosed(ArithmeticError):
+    """force_model 1: the gap of actuator ``index`` (0-based) closed (|g| >= gap)."""
+
+    def __init__(self, index, ratio):
+        super().__init__(f"the air gap of actuator {index + 1} closed (g/gap = {ratio!r})")
+        self.index, self.ratio = index, ratio
+
+
+def em_force(g, u, gap, F_bias):
+    """The force of an electromagnet pair (force_model 1) in place of the command ``u``.
+
+    Two opposed magnets with a bias ``F_bias`` at the nominal gap ``gap``, the command
+    splitting their currents, and ``g`` the gap change::
+
+        F = F_bias/4 [(1 + a)^2 / (1 - e)^2 - (1 - a)^2 / (1 + e)^2] - F_bias e,
+        a = u / F_bias,  e = g / gap
+
+    The last term removes the linear negative stiffness ``(F_bias / gap) g``, which the
+    plant's A already carries, so ``F = u + O(2)``: the linearization at ``g = u = 0`` is
+    exactly ``(A, B)``. Evaluated in the form without cancellation
+    ``F = u + (u + F_bias e) e (a + 2 e - e^3) / (1 - e^2)^2``.
+    """
+    e = g / gap
+    a = u / F_bias
+    q = 1.0 - e * e
+    return u + (u + F_bias * e) * e * (a + 2.0 * e - e * e * e) / (q * q)
 
 
 class NonFiniteState(ArithmeticError):
@@ -111,7 +147,7 @@ def zoh(A, B, h):
 
 
 class PlantStepper:
-    """Sampled plant: ``x[k+1] = Ad(h) x[k] + Bd(h) (u + d)`` for any step ``h``.
+    """Sampled plant: ``x[k+1] = Ad(h) x[k] + Bd(h) (sat(u) + d)`` for any step ``h``.
 
     The discretization is exact for inputs held over the step and cached per
     step size. The per-step path uses plain Python floats (no numpy on
@@ -123,23 +159,62 @@ class PlantStepper:
     A : array_like, shape (n, n)
     B : array_like, shape (n, r)
     x0 : array_like, shape (n,)
+    u_max : array_like, shape (r,), optional
+        Actuator limits: the force applied is ``u`` clipped to ``+-u_max`` (default: no limit).
+    travel, P : array_like, shapes (m,) and (m, n), optional
+        Hard stops at ``|P[i] x| = travel[i]`` (default: none). After a step that ends beyond a
+        stop, the state is projected onto the contact: the stopped outputs at the stop and
+        their rates ``P[i] A x`` zero (an inelastic contact), by the smallest change of x.
+        While the force pushes into the stop the next free step ends beyond it again and the
+        stage stays; it leaves when the force pulls it away. The contact is resolved at the
+        end of each communication step.
+    res : array_like, shape (n,), optional
+        Sensor resolution: ``y[j]`` rounded to a multiple of ``res[j]`` (``floor(v/q + 1/2)``;
+        0: off).
+    delay : int, optional
+        Measurement delay in communication steps: ``y`` after step k measures ``x[k - delay]``.
+    force_model : int, optional
+        0 linear (exact ZOH), 1 the electromagnetic law of :func:`em_force` per actuator, with
+        gap change ``G[k] x``, integrated by RK4 (see :data:`RK4_STEP`).
+    gap, F_bias, G : array_like, shapes (r,), (r,), (r, n), optional
+        The law's parameters (required for force_model 1).
     """
 
     #: Step sizes whose rows are kept (oldest dropped first): a host whose step
     #: t(n+1) - t(n) varies in its last bits must not grow the cache without bound.
     CACHE_SIZE = 16
 
-    def __init__(self, A, B, x0):
+    def __init__(self, A, B, x0, u_max=None, travel=None, P=None, res=None, delay=0,
+                 force_model=0, gap=None, F_bias=None, G=None):
         self.A, self.B = check_plant(A, B)
         self.n, self.r = self.B.shape
+        n, r = self.n, self.r
         self.x0 = as_matrix("x0", x0, (self.n, 1)).ravel()
         self._cache, self._anchors = {}, {}
         self._h = self._rows_h = None      # the latest step size and its rows
+        self.u_max = [math.inf] * r if u_max is None else [float(v) for v in u_max]
+        self.limited = any(math.isfinite(v) for v in self.u_max)
+        travel = [] if travel is None else [float(v) for v in travel]
+        P = np.zeros((len(travel), n)) if P is None else np.asarray(P, dtype=float)
+        self._stops = [(i, t, P[i]) for i, t in enumerate(travel) if math.isfinite(t)]
+        self._rate = (P @ self.A) if len(travel) else P          # d/dt P x = P A x (+ P B f)
+        self.res = [0.0] * n if res is None else [float(v) for v in res]
+        self.quantized = any(q > 0 for q in self.res)
+        self.delay = int(delay)
+        self.force_model = int(force_model)
+        if self.force_model:
+            self._gap, self._bias = [float(v) for v in gap], [float(v) for v in F_bias]
+            self._g = matvec(np.asarray(G, dtype=float).tolist())
+            self._f = matvec(np.hstack([self.A, self.B]).tolist())       # x' = [A B] [x; F]
+            rho = float(np.max(np.abs(np.linalg.eigvals(self.A)))) if n else 0.0
+            self._rho = rho
         self.reset()
 
     def reset(self):
-        """Return to the initial state ``x0``."""
+        """Return to the initial state ``x0``, with a delay line of ``x0`` and no contact."""
         self.x = [float(v) for v in self.x0]
+        self.history = [list(self.x) for _ in range(self.delay)]
+        self.at_stop = False
 
     def rows(self, h):
         """``[Ad(h) | Bd(h)]`` compiled by :func:`~maglev_core.kernel.matvec`, made once per ``h``.
@@ -187,17 +262,79 @@ class PlantStepper:
                 break
         return matvec(np.hstack([E @ Ad0, E @ Bd0 + F @ self.B * d]).tolist())
 
-    def step(self, u, h):
-        """Advance by ``h`` with the input vector ``u`` (length r, u + d) held.
+    def step(self, u, h, d=None):
+        """Advance by ``h`` with the command ``u`` (length r) and the disturbance ``d`` held.
 
-        Raises :class:`NonFiniteState` (and keeps the state) if the new state
-        is not finite: a step too long for an unstable plant, or a huge input.
+        Raises :class:`NonFiniteState` (and keeps the state) if the new state is not
+        finite: a step too long for an unstable plant, or a huge input; :class:`GapClosed`
+        if force_model 1 closes a gap.
         """
-        if h != self._h:
-            self._h, self._rows_h = h, self.rows(h)
-        x = self._rows_h(self.x + list(u))
+        if self.limited:
+            u = [min(max(v, -m), m) for v, m in zip(u, self.u_max)]
+        if self.force_model:
+            x = self._rk4(list(u), [0.0] * self.r if d is None else list(d), h)
+        else:
+            f = list(u) if d is None else [a + b for a, b in zip(u, d)]
+            if h != self._h:
+                self._h, self._rows_h = h, self.rows(h)
+            x = self._rows_h(self.x + f)
         if not all(map(math.isfinite, x)):
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
-        self.x = x
+        at_stop = self._stop(x) if self._stops else False
+        if self.delay:
+            self.history = self.history[1:] + [self.x]
+        self.x, self.at_stop = x, at_stop
         return x
+
+    def measured(self, noise):
+        """``y``: the state ``delay`` steps ago plus ``noise``, rounded to the resolution."""
+        x = self.history[0] if self.delay else self.x
+        y = [a + b for a, b in zip(x, noise)]
+        if self.quantized:
+            y = [q * math.floor(v / q + 0.5) if q > 0 else v for v, q in zip(y, self.res)]
+        return y
+
+    def _forces(self, x, u, d):
+        """x' of force_model 1: the electromagnetic force in place of each command, plus d."""
+        g = self._g(x)
+        F = []
+        for k, (gk, uk, dk, gap, bias) in enumerate(zip(g, u, d, self._gap, self._bias)):
+            if not abs(gk) < gap:
+                raise GapClosed(k, gk / gap)
+            F.append(em_force(gk, uk, gap, bias) + dk)
+        return self._f(x + F)
+
+    def _rk4(self, u, d, h):
+        """Classical RK4 over the step in m = ceil(h rho(A) / RK4_STEP) equal substeps."""
+        m = max(1, math.ceil(h * self._rho / RK4_STEP))
+        dt = h / m
+        x = list(self.x)
+        for _ in range(m):
+            k1 = self._forces(x, u, d)
+            k2 = self._forces([a + 0.5 * dt * b for a, b in zip(x, k1)], u, d)
+            k3 = self._forces([a + 0.5 * dt * b for a, b in zip(x, k2)], u, d)
+            k4 = self._forces([a + dt * b for a, b in zip(x, k3)], u, d)
+            x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+        return x
+
+    def _stop(self, x):
+        """Project ``x`` (in place) onto the stops it is beyond; True if it was beyond one."""
+        rows, target = [], []
+        for i, travel, p in self._stops:
+            pos = float(p @ np.asarray(x))
+            if abs(pos) >= travel:
+                rows += [p, self._rate[i]]
+                target += [math.copysign(travel, pos), 0.0]
+        if not rows:
+            return False
+        M, xv = np.array(rows), np.asarray(x)
+        e = np.array(target) - M @ xv
+        try:
+            dx = M.T @ np.linalg.solve(M @ M.T, e)          # the smallest change of x
+        except np.linalg.LinAlgError:
+            keep = slice(0, None, 2)                         # the positions alone
+            dx = M[keep].T @ np.linalg.solve(M[keep] @ M[keep].T, e[keep])
+        x[:] = (xv + dx).tolist()
+        return True

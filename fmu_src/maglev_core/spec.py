@@ -16,6 +16,17 @@ A spec file is JSON with the keys
                           integral weights divided by 1e4: the paper's 1e12 -> 1e8)
 ``setpoint``              optional, the default experiment's setpoint of each
                           tracked output (default 1 each; written into the SSP)
+``u_max``                 optional, the actuators' limit of each input (+-u_max;
+                          default infinite: no limit), for controller and plant
+``travel``                optional, the travel of each tracked output: hard stops
+                          at +-travel (default 2.5e-3 for an output in m, the
+                          paper's 5 x 5 mm stage, else infinite)
+``gap``, ``F_bias``       optional, per input, the electromagnet pair of the plant's
+                          ``force_model`` 1: nominal air gap (default 5e-3 m) and bias
+                          force (default: the one whose negative stiffness
+                          ``F_bias / gap`` is the plant's, see :func:`_bias_default`)
+``G``                     optional (r, n): the gap change of each actuator ``G x``
+                          (default the rows of ``Cp``, the first one for r > p)
 ``switch_time``,          optional, modes 2 and 3 (defaults 0.03 s, 0.02 s, 0.02)
 ``ramp_time``,
 ``reset_band``
@@ -81,8 +92,16 @@ LEGACY_UNITS = {
 CONTROLLER_KEYS = {"A": 2, "B": 2, "Cp": 2, "Q": 2, "R": 2, "Q_track": 2, "xm0": 1,
                    "Ts": 0, "mode": 0, "design": 0, "switch_time": 0, "ramp_time": 0,
                    "reset_band": 0, "r": 1, "y": 1, "u": 1, "xm": 1, "xi": 1,
-                   "K_C": 2, "K_I": 2, "N_x": 2, "N_u": 2}
-PLANT_KEYS = {"A": 2, "B": 2, "x0": 1, "u": 1, "d": 1, "n": 1, "y": 1, "x": 1}
+                   "K_C": 2, "K_I": 2, "N_x": 2, "N_u": 2, "u_max": 1, "anti_windup": 0}
+PLANT_KEYS = {"A": 2, "B": 2, "x0": 1, "u": 1, "d": 1, "n": 1, "y": 1, "x": 1,
+              "u_max": 1, "travel": 1, "P": 2, "res": 1, "delay": 0, "at_stop": 0,
+              "force_model": 0, "gap": 1, "F_bias": 1, "G": 2}
+#: Keys whose Real parameters may be +infinity (no limit); every other Real parameter is finite.
+INFINITE_OK = {"u_max", "travel"}
+#: Default travel (hard stops at +-2.5 mm: the paper's 5 x 5 mm stage) of an output in m.
+TRAVEL_M = 2.5e-3
+#: Most communication steps of measurement delay a plant keeps.
+MAX_DELAY = 1000
 
 #: Defaults of modes 2 and 3 (Sec. III of the paper).
 SWITCHING_DEFAULTS = {"switch_time": 0.03, "ramp_time": 0.02, "reset_band": 0.02}
@@ -119,6 +138,11 @@ class Spec:
     output_units: tuple
     units: dict
     description: str
+    u_max: np.ndarray = None
+    travel: np.ndarray = None
+    gap: np.ndarray = None
+    F_bias: np.ndarray = None
+    G: np.ndarray = None
 
     @property
     def n(self):
@@ -181,7 +205,7 @@ def load_spec(source):
             raise SpecError(f"{where}: expected a JSON object")
     known = {"name", "description", "A", "B", "Cp", "Q", "R", "Ts", "x0", "Q_track", "setpoint",
              "state_names", "input_names", "output_names", "state_units", "input_units",
-             "output_units", "units"} | set(SWITCHING_DEFAULTS)
+             "output_units", "units", "u_max", "travel", "gap", "F_bias", "G"} | set(SWITCHING_DEFAULTS)
     unknown = sorted(set(raw) - known)
     if unknown:
         raise SpecError(f"{where}: unknown key(s) {', '.join(unknown)}")
@@ -247,12 +271,48 @@ def load_spec(source):
             if u not in units:
                 raise SpecError(f"{where}: {key}: unknown unit {u!r} (known: "
                                 f"{', '.join(sorted(units))}; define others in 'units')")
+    def limits(key, count, default):
+        value = raw.get(key, default)
+        try:
+            arr = np.array([float("inf") if v is None else v for v in value], dtype=float)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.shape != (count,) or np.any(np.isnan(arr)) or np.any(arr <= 0):
+            raise SpecError(f"{where}: {key}: expected {count} numbers > 0 (null: no limit)")
+        return arr
+
+    u_max = limits("u_max", r, [None] * r)
+    travel = limits("travel", p, [TRAVEL_M if u == "m" else None for u in output_units])
+    # the electromagnetic force law (force_model = 1): per actuator the nominal gap, the bias
+    # force and the row of the state that is its gap change; by default the tracked output of
+    # the same index, and the bias that makes the law's stiffness the one in A (see plant.py)
+    G = _matrix(where, "G", raw["G"], (r, n)) if "G" in raw else np.vstack(
+        [Cp[k] if k < p else np.zeros(n) for k in range(r)])
+    gap = limits("gap", r, [5e-3] * r)
+    if not np.all(np.isfinite(gap)):
+        raise SpecError(f"{where}: gap: must be finite")
+    if "F_bias" in raw:
+        F_bias = limits("F_bias", r, None)
+    else:
+        F_bias = np.array([_bias_default(A, B, G, k, gap[k]) for k in range(r)])
     return Spec(name=name, A=A, B=B, Cp=Cp, Q=Q, R=R, Ts=scalars["Ts"], x0=x0, Q_track=Q_track,
                 switch_time=scalars["switch_time"], ramp_time=scalars["ramp_time"],
                 reset_band=scalars["reset_band"], setpoint=setpoint, state_names=state_names,
                 input_names=input_names, output_names=output_names, state_units=state_units,
                 input_units=input_units, output_units=output_units, units=units,
-                description=str(raw.get("description", f"LTI plant {name}")))
+                description=str(raw.get("description", f"LTI plant {name}")), u_max=u_max,
+                travel=travel, gap=gap, F_bias=F_bias, G=G)
+
+
+def _bias_default(A, B, G, k, gap):
+    """The bias force of actuator k whose negative stiffness is the plant's: with the gap
+    coordinate g = G[k] x, the stiffness of the law is F_bias / gap (plant.py), which A
+    carries as b a21 for the maglev (A[2,1] = b2 F_bias / gap); in general the component
+    of the column A G[k]' along B[:, k], times gap. 1 if that is not positive."""
+    b = B[:, k]
+    bb = float(b @ b)
+    stiffness = float(b @ (A @ G[k])) / bb if bb > 0 else 0.0
+    return stiffness * gap if stiffness > 0 else 1.0
 
 
 def builtin_spec(name):
@@ -380,14 +440,18 @@ def _problem_base(spec, kind):
     if kind == "plant":
         return {"A": spec.A.copy(), "B": spec.B.copy(), "x0": spec.x0.copy(),
                 "u": np.zeros(r), "d": np.zeros(r), "n": np.zeros(n), "y": np.zeros(n),
-                "x": np.zeros(n)}
+                "x": np.zeros(n), "u_max": spec.u_max.copy(), "travel": spec.travel.copy(),
+                "P": spec.Cp.copy(), "res": np.zeros(n), "delay": 0, "at_stop": 0,
+                "force_model": 0, "gap": spec.gap.copy(), "F_bias": spec.F_bias.copy(),
+                "G": spec.G.copy()}
     return {"A": spec.A.copy(), "B": spec.B.copy(), "Cp": spec.Cp.copy(), "Q": spec.Q.copy(),
             "R": spec.R.copy(), "Q_track": spec.Q_track.copy(), "xm0": np.zeros(n),
             "Ts": spec.Ts, "mode": 1, "design": 0, "switch_time": spec.switch_time,
             "ramp_time": spec.ramp_time, "reset_band": spec.reset_band,
             "r": np.zeros(p), "y": np.zeros(n), "u": np.zeros(r), "xm": np.zeros(n),
             "xi": np.zeros(p), "K_C": np.zeros((r, n)), "K_I": np.zeros((r, p)),
-            "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p))}
+            "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p)), "u_max": spec.u_max.copy(),
+            "anti_windup": 1}
 
 
 _MODE_TEXT = "Control law: " + ", ".join(f"{value} {text}" for value, (_, _, text) in MODE_TABLE.items())
@@ -397,6 +461,15 @@ _SWITCHING_VARS = (
     ("switch_time", "s", "Mode 2: time at the tracking gains after a setpoint change, >= 0"),
     ("ramp_time", "s", "Mode 2: duration of the linear blend into the main gains, >= 0"),
 )
+
+
+_ANTI_WINDUP_TEXT = ("Anti-windup of the integral when a command saturates at u_max: 0 off, "
+                     "1 conditional integration (default): the integral holds while integrating "
+                     "would drive a saturated command further into its limit")
+_U_MAX_TEXT = ("limit of the command: |u| <= u_max, > 0; INF: no limit (default). With a "
+               "limit the reference model's setpoint is governed so that the model's own "
+               "command stays within it (a reference governor), and in mode 1 the command "
+               "follows that setpoint")
 
 
 def _par(name, unit, description, start, *targets, type_="Real"):
@@ -479,6 +552,9 @@ def _structured_controller(spec):
     rows += [calc(f"N_u[{k + 1},{i + 1}]", _combine((iu[k], 1), (ou[i], -1)),
                   f"Setpoint feedforward u_R = N_u r, entry [{k + 1},{i + 1}]", ("N_u", k, i))
              for k in range(r) for i in range(p)]
+    rows += [_par(f"u_max[{k + 1}]", unit(iu[k]), f"Command {k + 1} ({spec.input_names[k]}) "
+                  f"{_U_MAX_TEXT}", float(spec.u_max[k]), ("u_max", k)) for k in range(r)]
+    rows += [_par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer")]
     labels = {key: key for key in CONTROLLER_KEYS}
     return Interface("controller", spec, rows, _problem_base(spec, "controller"), labels, used, True)
 
@@ -521,6 +597,7 @@ def _structured_plant(spec):
              for j in range(n) for k in range(r)]
     rows += [_par(f"x0[{j + 1}]", unit(su[j]), f"Initial state {j + 1} ({spec.state_names[j]})",
                   float(spec.x0[j]), ("x0", j)) for j in range(n)]
+    rows += _realism(spec, unit, su, iu, structured=True)
     labels = {key: key for key in PLANT_KEYS}
     return Interface("plant", spec, rows, _problem_base(spec, "plant"), labels, used, True)
 
@@ -571,6 +648,8 @@ def _scalar_controller(spec):
         Var("K_vel", "Real", "calculatedParameter", "fixed", "N.s/m", "Resulting LQ gain on the second state, K_C[2]", None, (("K_C", 0, 1),)),
         Var("K_int", "Real", "calculatedParameter", "fixed", "N/(m.s)", "Resulting LQ gain on the integral, K_I", None, (("K_I", 0, 0),)),
         Var("N_u", "Real", "calculatedParameter", "fixed", "N/m", "Setpoint feedforward u_R = N_u r", None, (("N_u", 0, 0),)),
+        _par("u_max", "N", f"Force {_U_MAX_TEXT}", float(spec.u_max[0]), ("u_max", 0)),
+        _par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer"),
     ]
     # the scalar interface has a diagonal Q and mode 2's Q_track shares q_pos and q_vel
     base = _problem_base(spec, "controller")
@@ -597,11 +676,62 @@ def _scalar_plant(spec):
         *_model_parameters(spec, "Plant matrix"),
         _par("x0_pos", "m", "Initial position", float(x0[0]), ("x0", 0)),
         _par("x0_vel", "m/s", "Initial second state x2 (5.69 x0_pos for a stage at rest at x0_pos)", float(x0[1]), ("x0", 1)),
+        *_realism(spec, lambda exps: unit_name(exps), [{"m": 1}, {"m": 1, "s": -1}], [{"kg": 1, "m": 1, "s": -2}],
+                  structured=False),
     ]
     labels = dict({key: key for key in PLANT_KEYS}, A="a11, a12, a21, a22", B="b1, b2",
                   x0="x0_pos, x0_vel")
     return Interface("plant", spec, rows, _problem_base(spec, "plant"), labels, LEGACY_UNITS, False,
                      "MaglevPlant")
+
+
+def _realism(spec, unit, su, iu, structured):
+    """The plant's variables beyond the linear model: actuator limits, travel stops, sensor
+    resolution, measurement delay and the electromagnetic force law (appended after the
+    first version's variables, so their value references stay)."""
+    n, r, p = spec.n, spec.r, spec.p
+    if structured:
+        name = lambda base, *i: f"{base}[{','.join(str(k + 1) for k in i)}]"  # noqa: E731
+    else:
+        names = {("u_max", 0): "u_max", ("travel", 0): "travel", ("res", 0): "res_pos",
+                 ("res", 1): "res_vel", ("gap", 0): "gap", ("F_bias", 0): "F_bias"}
+        name = lambda base, *i: names[(base,) + i]  # noqa: E731
+    ou = [_exps(spec, u) for u in spec.output_units]
+    rows = [_par(name("u_max", k), unit(iu[k]), f"Actuator limit: the force applied is u[{k + 1}] "
+                 f"clipped to +-u_max, > 0; INF: no limit (default)", float(spec.u_max[k]),
+                 ("u_max", k)) for k in range(r)]
+    rows += [_par(name("travel", i), unit(ou[i]), f"Travel of tracked output {i + 1} "
+                  f"({spec.output_names[i]}): hard stops at +-travel, where the stage stops "
+                  "dead (an inelastic contact, its velocity set to zero) and stays while pushed "
+                  "into the stop; > 0, INF: no stops", float(spec.travel[i]), ("travel", i))
+             for i in range(p)]
+    if structured:
+        rows += [_par(name("P", i, j), unit(_combine((ou[i], 1), (su[j], -1))),
+                      f"Stopped output {i + 1} = sum of P[{i + 1},j] x[j] (the tracked output)",
+                      float(spec.Cp[i, j]), ("P", i, j)) for i in range(p) for j in range(n)]
+    rows += [_par(name("res", j), unit(su[j]), f"Sensor resolution of measured state {j + 1}: "
+                  "y is rounded to a multiple of it, >= 0; 0: off (default)", 0.0, ("res", j))
+             for j in range(n)]
+    rows += [_par("delay", None, f"Measurement delay in communication steps: y(t_k) is the "
+                  f"measurement of x(t_(k-delay)); 0..{MAX_DELAY}, default 0", 0, ("delay",),
+                  type_="Integer")]
+    rows += [_par("force_model", None, "Actuator force law: 0 linear (x' = A x + B (u + d), exact "
+                  "ZOH; default), 1 electromagnetic pair: actuator k applies F_bias/4 [(1 + "
+                  "u/F_bias)^2/(1 - g/gap)^2 - (1 - u/F_bias)^2/(1 + g/gap)^2] - (F_bias/gap) g "
+                  "in place of u, with g its gap change (linearization at g = u = 0: exactly A, "
+                  "B), integrated by RK4", 0, ("force_model",), type_="Integer")]
+    rows += [_par(name("gap", k), unit({"m": 1}), f"force_model 1: nominal air gap of actuator "
+                  f"{k + 1}, > the travel, finite", float(spec.gap[k]), ("gap", k)) for k in range(r)]
+    rows += [_par(name("F_bias", k), unit(iu[k]), f"force_model 1: bias force of actuator "
+                  f"{k + 1} (default: the one whose negative stiffness F_bias/gap is the plant's)",
+                  float(spec.F_bias[k]), ("F_bias", k)) for k in range(r)]
+    if structured:
+        rows += [_par(name("G", k, j), unit(_combine((su[j], -1), ({"m": 1}, 1))),
+                      f"force_model 1: gap change of actuator {k + 1} = sum of G[{k + 1},j] x[j]",
+                      float(spec.G[k, j]), ("G", k, j)) for k in range(r) for j in range(n)]
+    rows += [Var("at_stop", "Boolean", "output", "discrete", None, "True while the stage is at a "
+                 "travel stop (a stopped output at +-travel after the step)", False, (("at_stop",),))]
+    return rows
 
 
 def loop_connections(controller, plant):

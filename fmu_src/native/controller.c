@@ -22,6 +22,8 @@
 #define TS_MAX 1e3
 #define MAX_TIME 1e6
 #define MAX_SAMPLES 1e6      /* law.py's MAX_SAMPLES: samples one fmi2DoStep may take */
+#define GOVERNOR_DECAY 1e-4  /* law.py's GOVERNOR_DECAY, GOVERNOR_MAX */
+#define GOVERNOR_MAX 4000
 
 static void write_vector(State *s, const Source *src, const double *v, int n)
 {
@@ -85,6 +87,50 @@ static int design_of(const double *A, const double *B, const double *Cp, const d
     return 0;
 }
 
+/* The reference governor's model (law.py's governor_rows): Am = Ad - Bd K_C, Bd F, the
+ * horizon N (rho(Am)^N <= GOVERNOR_DECAY, at most GOVERNOR_MAX) and the steady state
+ * Ginf = F - K_C (I - Am)^-1 Bd F. F is Um's setpoint block. */
+static int governor(ModelState *m, const double *Ad, const double *K_C, char *why, size_t len)
+{
+    double wr[NX], wi[NX], IA[NX * NX], X[NX * NP], rho = 0.0;
+    int i, j, k;
+    for (k = 0; k < NU; ++k)
+        for (i = 0; i < NP; ++i) m->F[k * NP + i] = m->Um[k * (NS + NW) + NS + i];
+    memcpy(m->KC, K_C, sizeof m->KC);
+    for (i = 0; i < NX; ++i) {
+        for (j = 0; j < NX; ++j) {
+            double acc = 0.0;
+            for (k = 0; k < NU; ++k) acc += m->Bd[i * NU + k] * K_C[k * NX + j];
+            m->Am[i * NX + j] = Ad[i * NX + j] - acc;
+            IA[i * NX + j] = (i == j ? 1.0 : 0.0) - m->Am[i * NX + j];
+        }
+        for (j = 0; j < NP; ++j) {
+            double acc = 0.0;
+            for (k = 0; k < NU; ++k) acc += m->Bd[i * NU + k] * m->F[k * NP + j];
+            m->BdF[i * NP + j] = X[i * NP + j] = acc;
+        }
+    }
+    if (la_eig(NX, m->Am, wr, wi) != LA_OK || la_solve(NX, NP, IA, X) != LA_OK) {
+        snprintf(why, len, "invalid parameter: u_max: the reference governor's model could not "
+                 "be computed");
+        return 0;
+    }
+    for (k = 0; k < NX; ++k)
+        if (hypot(wr[k], wi[k]) > rho) rho = hypot(wr[k], wi[k]);
+    if (rho >= 1.0) m->gov_n = GOVERNOR_MAX;
+    else if (rho > 0.0) m->gov_n = (long)ceil(log(GOVERNOR_DECAY) / log(rho));
+    else m->gov_n = 1;
+    if (m->gov_n < 1) m->gov_n = 1;
+    if (m->gov_n > GOVERNOR_MAX) m->gov_n = GOVERNOR_MAX;
+    for (k = 0; k < NU; ++k)                           /* Ginf = F - K_C (I - Am)^-1 Bd F */
+        for (i = 0; i < NP; ++i) {
+            double acc = 0.0;
+            for (j = 0; j < NX; ++j) acc += K_C[k * NX + j] * X[j * NP + i];
+            m->Ginf[k * NP + i] = m->F[k * NP + i] - acc;
+        }
+    return 1;
+}
+
 int model_exit_initialization(State *s, char *why, size_t len)
 {
     ModelState *m = &s->m;
@@ -106,6 +152,9 @@ int model_exit_initialization(State *s, char *why, size_t len)
     else if (design != 0 && design != 1)
         snprintf(body, sizeof body, "design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
                  "got %d", design);
+    else if ((int)source_value(s, &SRC_anti_windup) != 0 && (int)source_value(s, &SRC_anti_windup) != 1)
+        snprintf(body, sizeof body, "anti_windup: must be 0 (off) or 1 (conditional integration), "
+                 "got %d", (int)source_value(s, &SRC_anti_windup));
     else
         check_finite_parameters(s, body, sizeof body);
     Ts = source_value(s, &SRC_Ts);
@@ -124,6 +173,8 @@ int model_exit_initialization(State *s, char *why, size_t len)
     if (!body[0] && !(m->reset_band > 0.0 && m->reset_band < 1.0))
         snprintf(body, sizeof body, "reset_band: must lie in (0, 1), got %s",
                  number(m->reset_band, x, sizeof x));
+    if (!body[0])
+        check_vector(s, &SRC_u_max, 1, "the command limit must be > 0 (INF: no limit)", body, sizeof body);
     source_values(s, &SRC_A, A);
     source_values(s, &SRC_B, B);
     source_values(s, &SRC_Cp, Cp);
@@ -161,6 +212,23 @@ int model_exit_initialization(State *s, char *why, size_t len)
     }
     memcpy(m->KI, K_I, sizeof m->KI);
     memcpy(m->Cp, Cp, sizeof m->Cp);
+    /* the saturation (law.py's _limit): u_m = [-K_C, 0 | F, 0] [s; w] with F = N_u + K_C N_x */
+    memset(m->Um, 0, sizeof m->Um);
+    for (k = 0; k < NU; ++k) {
+        for (j = 0; j < NX; ++j) m->Um[k * (NS + NW) + j] = -K_C[k * NX + j];
+        for (i = 0; i < NP; ++i) {
+            double f = N_u[k * NP + i];
+            for (j = 0; j < NX; ++j) f += K_C[k * NX + j] * N_x[j * NP + i];
+            m->Um[k * (NS + NW) + NS + i] = f;
+        }
+    }
+    memcpy(m->Bd, Bd, sizeof m->Bd);
+    source_values(s, &SRC_u_max, m->u_max);
+    m->limited = 0;
+    for (k = 0; k < NU; ++k)
+        if (isfinite(m->u_max[k])) m->limited = 1;
+    m->anti_windup = (int)source_value(s, &SRC_anti_windup);
+    if (m->limited && !governor(m, Ad, K_C, why, len)) return 0;
     m->k_switch = (long long)floor(times[0] / Ts + 0.5);      /* law.py's sample_count */
     m->k_ramp = (long long)floor(times[1] / Ts + 0.5);
     if (m->k_ramp < 1) m->k_ramp = 1;
@@ -174,6 +242,7 @@ int model_exit_initialization(State *s, char *why, size_t len)
         for (j = 0; j < NX; ++j) acc += Cp[i * NX + j] * xm0[j];
         m->s[NX + i] = 0.0;
         m->r_prev[i] = acc;
+        m->r_gov[i] = acc;
     }
     for (k = 0; k < NU; ++k) m->u[k] = 0.0;
     m->step_size = 0.0;
@@ -243,9 +312,125 @@ static void bumpless(ModelState *m, double lam)
     for (i = 0; i < NP; ++i) m->s[NX + i] = xi[i];
 }
 
+/* The saturation of a sample (law.py's _limit): the model driven by its own command
+ * clipped to u_max, the command clipped, and conditional integration. */
+static void limit(const ModelState *m, const double *z, double *u, double *s_next, const double *ki)
+{
+    double dm[NU], dxi[NP];
+    int i, j, k, any = 0, clipped = 0;
+    for (k = 0; k < NU; ++k) {
+        const double *row = m->Um + k * (NS + NW);
+        double acc = 0.0;
+        for (i = 0; i < NS + NW; ++i) acc += row[i] * z[i];
+        dm[k] = fmin(fmax(acc, -m->u_max[k]), m->u_max[k]) - acc;
+        if (dm[k] != 0.0) any = 1;
+    }
+    if (any)
+        for (j = 0; j < NX; ++j) {
+            double acc = s_next[j];
+            for (k = 0; k < NU; ++k) acc += m->Bd[j * NU + k] * dm[k];
+            s_next[j] = acc;
+        }
+    for (k = 0; k < NU; ++k)
+        if (u[k] > m->u_max[k] || u[k] < -m->u_max[k]) clipped = 1;
+    if (m->anti_windup && clipped) {
+        for (i = 0; i < NP; ++i) dxi[i] = s_next[NX + i] - m->s[NX + i];
+        for (k = 0; k < NU; ++k) {
+            double du = 0.0;
+            for (i = 0; i < NP; ++i) du -= ki[k * NP + i] * dxi[i];
+            if ((u[k] > m->u_max[k] && du > 0.0) || (u[k] < -m->u_max[k] && du < 0.0)) {
+                for (i = 0; i < NP; ++i) s_next[NX + i] = m->s[NX + i];
+                break;
+            }
+        }
+    }
+    for (k = 0; k < NU; ++k) u[k] = fmin(fmax(u[k], -m->u_max[k]), m->u_max[k]);
+}
+
+/* The tightest lam in [0, 1] of one predicted command u_m = a + lam b (law.py's _govern). */
+static double bound(double lam, double a, double b, double mx)
+{
+    if (b > 0.0 && a + b > mx) return fmin(lam, (mx - a) / b);
+    if (b < 0.0 && a + b < -mx) return fmin(lam, (-mx - a) / b);
+    return lam;
+}
+
+/* The reference model's governed setpoint (law.py's _govern): the largest step toward r
+ * such that, with r_m held, the model's own command stays within u_max at each of the
+ * next gov_n samples and in its steady state; wm = [r_m; y]. The predictions run forward
+ * from x_m (a: with r_gov, b: the response to r - r_gov) instead of law.py's stored rows. */
+static void govern(ModelState *m, const double *w, double *wm)
+{
+    double d[NP], xa[NX], xb[NX], ta[NX], tb[NX], lam = 1.0;
+    long n;
+    int i, j, k, any = 0;
+    for (i = 0; i < NP; ++i) {
+        d[i] = w[i] - m->r_gov[i];
+        if (d[i] != 0.0) any = 1;
+    }
+    if (any) {
+        for (j = 0; j < NX; ++j) {
+            xa[j] = m->s[j];
+            xb[j] = 0.0;
+        }
+        for (n = 0; n <= m->gov_n; ++n) {
+            for (k = 0; k < NU; ++k) {
+                double a = 0.0, b = 0.0;
+                if (n < m->gov_n) {
+                    for (j = 0; j < NX; ++j) {
+                        a -= m->KC[k * NX + j] * xa[j];
+                        b -= m->KC[k * NX + j] * xb[j];
+                    }
+                    for (i = 0; i < NP; ++i) {
+                        a += m->F[k * NP + i] * m->r_gov[i];
+                        b += m->F[k * NP + i] * d[i];
+                    }
+                } else {                               /* the steady state */
+                    for (i = 0; i < NP; ++i) {
+                        a += m->Ginf[k * NP + i] * m->r_gov[i];
+                        b += m->Ginf[k * NP + i] * d[i];
+                    }
+                }
+                lam = bound(lam, a, b, m->u_max[k]);
+            }
+            if (n + 1 >= m->gov_n) continue;
+            for (j = 0; j < NX; ++j) {
+                double sa = 0.0, sb = 0.0;
+                for (k = 0; k < NX; ++k) {
+                    sa += m->Am[j * NX + k] * xa[k];
+                    sb += m->Am[j * NX + k] * xb[k];
+                }
+                for (i = 0; i < NP; ++i) {
+                    sa += m->BdF[j * NP + i] * m->r_gov[i];
+                    sb += m->BdF[j * NP + i] * d[i];
+                }
+                ta[j] = sa;
+                tb[j] = sb;
+            }
+            memcpy(xa, ta, sizeof xa);
+            memcpy(xb, tb, sizeof xb);
+        }
+        if (lam < 0.0) lam = 0.0;
+        for (i = 0; i < NP; ++i) m->r_gov[i] = lam == 1.0 ? w[i] : m->r_gov[i] + lam * d[i];
+    }
+    for (i = 0; i < NP; ++i) wm[i] = m->r_gov[i];
+    for (k = 0; k < NX; ++k) wm[NP + k] = w[NP + k];
+}
+
+static void law_rows(const double *M, int first, int count, const double *z, double *out)
+{
+    int i, k;
+    for (i = first; i < first + count; ++i) {
+        const double *row = M + i * (NS + NW);
+        double acc = 0.0;
+        for (k = 0; k < NS + NW; ++k) acc += row[k] * z[k];
+        out[i] = acc;
+    }
+}
+
 static void sample(ModelState *m, const double *w)
 {
-    double z[NS + NW], out[NU + NS];
+    double z[NS + NW], zm[NS + NW], wm[NW], out[NU + NS];
     int i, j, k, changed = 0;
 
     if (m->mode >= 2) changed = track_setpoint(m, w);
@@ -272,14 +457,15 @@ static void sample(ModelState *m, const double *w)
             m->frozen = err > m->reset_band * m->step_size;
         }
     }
-    for (k = 0; k < NS; ++k) z[k] = m->s[k];
+    for (k = 0; k < NS; ++k) z[k] = zm[k] = m->s[k];
     for (k = 0; k < NW; ++k) z[NS + k] = w[k];
-    for (i = 0; i < NU + NS; ++i) {
-        const double *row = m->M + i * (NS + NW);
-        double acc = 0.0;
-        for (k = 0; k < NS + NW; ++k) acc += row[k] * z[k];
-        out[i] = acc;
+    if (m->limited) {                    /* law.py's _linear: the model on the governed setpoint */
+        govern(m, w, wm);
+        for (k = 0; k < NW; ++k) zm[NS + k] = wm[k];
+        if (m->mode == 1) memcpy(z, zm, sizeof z);
     }
+    law_rows(m->M, 0, NU + NS, z, out);
+    if (m->limited && m->mode != 1) law_rows(m->M, NU, NX, zm, out);
     for (k = 0; k < NU; ++k) m->u[k] = out[k];
     if (m->mode == 2 && m->lam < 1.0) {
         for (i = 0; i < NU; ++i) {
@@ -288,6 +474,12 @@ static void sample(ModelState *m, const double *w)
             for (k = 0; k < NS + NW; ++k) acc += row[k] * z[k];
             m->u[i] = (1.0 - m->lam) * acc + m->lam * out[i];
         }
+    }
+    if (m->limited) {
+        double ki[NU * NP];
+        for (k = 0; k < NU * NP; ++k)
+            ki[k] = m->mode == 2 ? (1.0 - m->lam) * m->KT_I[k] + m->lam * m->KI[k] : m->KI[k];
+        limit(m, zm, m->u, out + NU, ki);
     }
     for (k = 0; k < NS; ++k) m->s[k] = out[NU + k];
     if (m->mode == 3 && m->frozen)
@@ -333,7 +525,7 @@ int model_restore(State *dst, const State *src, char *why, size_t len)
                 a->j <= 9007199254740992LL && (a->frozen == 0 || a->frozen == 1) && a->mode == m->mode;
     for (k = 0; ok && k < NS; ++k) ok = isfinite(a->s[k]);
     for (k = 0; ok && k < NU; ++k) ok = isfinite(a->u[k]);
-    for (k = 0; ok && k < NP; ++k) ok = isfinite(a->r_prev[k]);
+    for (k = 0; ok && k < NP; ++k) ok = isfinite(a->r_prev[k]) && isfinite(a->r_gov[k]);
     if (!ok) {
         snprintf(why, len, "the controller's state (x_m, xi, u, sample clock, mode 2/3 fields) "
                  "is out of range or does not fit its parameters");
@@ -342,6 +534,7 @@ int model_restore(State *dst, const State *src, char *why, size_t len)
     memcpy(m->s, a->s, sizeof m->s);
     memcpy(m->u, a->u, sizeof m->u);
     memcpy(m->r_prev, a->r_prev, sizeof m->r_prev);
+    memcpy(m->r_gov, a->r_gov, sizeof m->r_gov);
     m->step_size = a->step_size;
     m->lam = a->lam;
     m->since = a->since;

@@ -10,7 +10,14 @@ typedef struct {
     double T[NU * (NS + NW)];          /* mode 2: the tracking design's [Cu, Du] */
     double KI[NU * NP], KT_I[NU * NP]; /* mode 2: main and tracking integral gains */
     double Cp[NP * NX];                /* mode 3: the tracked outputs */
-    double s[NS], u[NU], r_prev[NP];
+    double Um[NU * (NS + NW)];         /* the reference model's own command u_m = Um [s; w] */
+    double Bd[NX * NU];                /* ZOH of B at Ts: the model's response to a clipped u_m */
+    double u_max[NU];                  /* command limits (INFINITY: none) */
+    int limited, anti_windup;          /* a finite limit; conditional integration */
+    /* the reference governor (law.py's _govern): the model's closed loop and its horizon */
+    double Am[NX * NX], BdF[NX * NP], KC[NU * NX], F[NU * NP], Ginf[NU * NP];
+    long gov_n;
+    double s[NS], u[NU], r_prev[NP], r_gov[NP];   /* r_gov: the model's governed setpoint */
     double step_size, lam, reset_band, Ts, t0, t_sample;
     long long since, k_switch, k_ramp, j;   /* since < 0: no setpoint change yet */
     int mode, frozen;

@@ -147,13 +147,33 @@ int check_finite_parameters(const State *s, char *why, size_t len)
     int k;
     char x[40];
     for (k = 0; k < N_VARS; ++k) {
-        if (VARS[k].type == 'R' && VARS[k].causality == CAUS_PARAMETER &&
-            !isfinite(s->R[VARS[k].slot])) {
+        double v = s->R[VARS[k].slot];
+        if (VARS[k].type != 'R' || VARS[k].causality != CAUS_PARAMETER) continue;
+        if (VARS[k].limit && (isnan(v) || v == -INFINITY)) {
+            snprintf(why, len, "%s: must be a number > 0 or INF (no limit), got %s", VARS[k].name,
+                     number(v, x, sizeof x));
+            return 0;
+        }
+        if (!VARS[k].limit && !isfinite(v)) {
             snprintf(why, len, "%s: must be a finite number, got %s", VARS[k].name,
-                     number(s->R[VARS[k].slot], x, sizeof x));
+                     number(v, x, sizeof x));
             return 0;
         }
     }
+    return 1;
+}
+
+int check_vector(const State *s, const Source *src, int ok, const char *what, char *why, size_t len)
+{
+    double v[NX > NU ? (NX > NP ? NX : NP) : (NU > NP ? NU : NP)];
+    char x[40];
+    int k;
+    source_values(s, src, v);
+    for (k = 0; k < src->rows * src->cols; ++k)
+        if (src->vr[k] >= 0 && !(ok == 1 ? v[k] > 0 : v[k] >= 0)) {
+            snprintf(why, len, "%s: %s, got %s", VARS[src->vr[k]].name, what, number(v[k], x, sizeof x));
+            return 0;
+        }
     return 1;
 }
 
@@ -381,10 +401,24 @@ fmi2Status function(fmi2Component c, const fmi2ValueReference vr[], size_t n, ct
                  " (this FMU has none)", vr ? vr[0] : 0u);                                   \
 }
 
-NONE_OF_TYPE(fmi2GetBoolean, fmi2Boolean, "a Boolean")
 NONE_OF_TYPE(fmi2GetString, fmi2String, "a String")
-NONE_OF_TYPE(fmi2SetBoolean, const fmi2Boolean, "a Boolean")
 NONE_OF_TYPE(fmi2SetString, const fmi2String, "a String")
+
+/* Booleans (the plant's at_stop output) live in the Integer slots. */
+GETTER(fmi2GetBoolean, fmi2Boolean, 'B', I, "a Boolean")
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[])
+{
+    size_t k;
+    BEGIN(fmi2SetBoolean);
+    if (n && (!vr || !v)) return failf(in, "fmi2SetBoolean: NULL arrays for %zu values", n);
+    for (k = 0; k < n; ++k) {
+        int slot = settable(in, "fmi2SetBoolean", vr[k], 'B', "a Boolean");
+        if (slot < 0) return fmi2Error;
+        in->st.I[slot] = v[k] ? 1 : 0;
+    }
+    return fmi2OK;
+}
 
 /* ---- stepping ---------------------------------------------------------------------- */
 

@@ -21,10 +21,11 @@ enum { CAUS_PARAMETER, CAUS_CALCULATED, CAUS_INPUT, CAUS_OUTPUT };
 
 typedef struct {
     const char *name;
-    char type;                /* 'R' or 'I' */
+    char type;                /* 'R', 'I' or 'B' (a Boolean, kept in State.I) */
     int slot;                 /* index into State.R or State.I */
     int causality;
     double start;
+    int limit;                /* a limit (u_max, travel): may be +INF */
 } VarInfo;
 
 /* An entry group of the design problem (a matrix, vector or scalar), row-major:
@@ -72,9 +73,13 @@ INTERNAL double source_value(const State *s, const Source *src);
 INTERNAL const char *entry_name(const Source *src, int k, char *buf, size_t len);
 /* x as parameters.py's num prints it: %.17g, and nan, inf, -inf whatever the C library. */
 INTERNAL const char *number(double x, char *buf, size_t len);
-/* Every Real parameter finite? Else 0 and "<name>: must be a finite number, got <x>". */
+/* Every Real parameter finite (a limit: > 0 or +INF)? Else 0 and "<name>: must be a finite
+ * number, got <x>" (a limit: "<name>: must be a number > 0 or INF (no limit), got <x>"). */
 INTERNAL int check_finite_parameters(const State *s, char *why, size_t len);
 /* The values of the inputs of src; 0 and "fmi2DoStep: inputs must be finite, got ..." if one is not. */
 INTERNAL int read_inputs(const State *s, const Source *src, double *out, char *why, size_t len);
+/* Each set entry of a vector Source satisfies ok (1: > 0, 2: >= 0)? Else 0 and "<name>: <what>, got <x>". */
+INTERNAL int check_vector(const State *s, const Source *src, int ok, const char *what, char *why,
+                          size_t len);
 
 #endif

@@ -1,0 +1,207 @@
+"""Beyond the linear model: actuator limits with anti-windup, the reference governor, travel
+stops, sensor resolution, measurement delay and the electromagnetic force law, in both
+flavours, against oracles written here from the equations (scipy's solve_ivp for the
+continuous plant, python-control's gains) and exact properties."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import oracle
+from harness.scenario import Scenario, simulate
+
+pytestmark = pytest.mark.fmu
+FLAVOURS = ["python", "native"]
+A, B, TS = oracle.A, oracle.B, oracle.TS
+
+
+def run(fmu_dir, flavour, **kw):
+    kw.setdefault("duration", 0.3)
+    return simulate(Scenario(flavour=flavour, **kw), fmu_dir)
+
+
+def em_phi(g, u, gap, bias):
+    """The electromagnet pair's force minus its linear stiffness, written from its definition."""
+    a, e = u / bias, g / gap
+    return bias / 4 * ((1 + a) ** 2 / (1 - e) ** 2 - (1 - a) ** 2 / (1 + e) ** 2) - bias * e
+
+
+def oracle_loop(n, r, u_max=math.inf, anti_windup=True, force=None, travel=math.inf):
+    """Conventional optimal PI (mode 0) at Ts = h, Gauss-Seidel, the plant integrated by
+    solve_ivp between the samples with the clipped command held; the controller written from
+    eq. 6 with python-control's gains, clipping and conditional integration from their
+    definitions. Returns x_pos, x_vel and u per step."""
+    KC, KI, Nx, Nu = oracle.gains()
+    F = (Nu + KC @ Nx).item()
+    x, xi, rows = np.zeros(2), 0.0, []
+    for _ in range(n):
+        v = F * r - (KC @ x).item() - KI.item() * xi       # y = x (no noise)
+        u = min(max(v, -u_max), u_max)
+        xi_new = xi + TS * (x[0] - r)
+        if anti_windup and u != v and (-KI.item() * (xi_new - xi)) * (v - u) > 0:
+            xi_new = xi
+        xi = xi_new
+
+        def rhs(_, z):
+            f = u if force is None else u + force(z[0], u)
+            return A @ z + B[:, 0] * f
+        x = solve_ivp(rhs, (0.0, TS), x, rtol=1e-12, atol=1e-18, method="DOP853").y[:, -1]
+        rows.append((x[0], x[1], u))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+@pytest.mark.parametrize("anti_windup", [1, 0])
+def test_a_saturated_loop_equals_the_oracle(fmu_dir, flavour, anti_windup):
+    """1-mm step, u_max = 10 N in controller and plant (the unlimited law asks 14.8 N)."""
+    res = run(fmu_dir, flavour, mode="conventional", amplitude=1e-3, duration=0.08,
+              controller={"u_max": 10.0, "anti_windup": anti_windup}, plant={"u_max": 10.0})
+    ref = oracle_loop(399, 1e-3, u_max=10.0, anti_windup=bool(anti_windup))
+    x, u = res["plant.x_pos"][1:400], res["plant.u"][:399]     # plant.u[k]: the command of step k
+    assert np.max(np.abs(u)) == 10.0                      # it did saturate
+    assert np.max(np.abs(x - ref[:, 0])) <= 1e-8 * 1e-3
+    assert np.max(np.abs(u - ref[:, 2])) <= 1e-6
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_anti_windup_holds_the_integral_and_cuts_the_overshoot(fmu_dir, flavour):
+    """Conventional PI, 1-mm step, u_max = 6 N (the unlimited law asks 14.8 N): while the
+    command is saturated the integral holds, so it winds up less and the overshoot falls
+    (44 % -> 27 %); once the command is inside its limit both integrate alike."""
+    kw = dict(mode="conventional", amplitude=1e-3, duration=0.4, plant={"u_max": 6.0})
+    on = run(fmu_dir, flavour, controller={"u_max": 6.0, "anti_windup": 1}, **kw)
+    off = run(fmu_dir, flavour, controller={"u_max": 6.0, "anti_windup": 0}, **kw)
+    peak_on, peak_off = (np.max(r["plant.x_pos"]) / 1e-3 - 1 for r in (on, off))
+    assert peak_off - peak_on > 0.1 and np.max(np.abs(off["controller.xi"])) > 1.5 * np.max(
+        np.abs(on["controller.xi"]))
+    held = lambda r: int(np.sum(np.diff(r["controller.xi"][1:]) == 0.0))  # noqa: E731
+    assert held(on) >= held(off) + 10                     # held while saturated
+    for r in (on, off):
+        assert abs(r["plant.x_pos"][-1] - 1e-3) < 1e-8
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_the_governed_reference_model_stays_within_its_limit_and_the_integral_at_zero(fmu_dir, flavour):
+    """Mode 1, 2-mm step, u_max = 5 N (holding 2 mm takes 3.4 N): the model's own command,
+    recovered from its samples, never exceeds u_max; plant = model, so the plant follows it
+    exactly and the integral stays at zero (eq. 18), and the step settles without touching
+    the stop. Clipping alone would let the model run away (see law.py)."""
+    res = run(fmu_dir, flavour, mode="multiscale", amplitude=2e-3, controller={"u_max": 5.0},
+              plant={"u_max": 5.0})
+    import control as ct
+    d = ct.c2d(ct.ss(A, B, np.eye(2), 0), TS, "zoh")
+    xm = np.vstack([res["controller.xm_pos"], res["controller.xm_vel"]])
+    um = (xm[:, 2:] - np.asarray(d.A) @ xm[:, 1:-1]).T @ np.asarray(d.B)[:, 0] / float(np.asarray(d.B)[:, 0] @ np.asarray(d.B)[:, 0])
+    assert np.max(np.abs(um)) <= 5.0 * (1 + 1e-9) and np.max(np.abs(um)) > 4.9
+    assert np.max(np.abs(res["controller.xi"])) < 1e-6 * 2e-3 * 0.3
+    assert np.max(res["plant.x_pos"]) < 2.03e-3 and abs(res["plant.x_pos"][-1] - 2e-3) < 1e-9
+    assert np.max(np.abs(res["controller.u"])) <= 5.0
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_the_stage_stops_at_its_travel(fmu_dir, flavour):
+    """Conventional PI overshoots a 2-mm step by 38 %: the stops at +-2.5 mm (the default)
+    hold it; at the stop the stage is at rest (x_vel = dx/dt + 5.69 x = 5.69 x)."""
+    res = run(fmu_dir, flavour, mode="conventional", amplitude=2e-3)
+    x, v = res["plant.x_pos"], res["plant.x_vel"]
+    assert np.max(x) <= 2.5e-3 * (1 + 1e-12) and np.max(x) >= 2.5e-3 * (1 - 1e-12)
+    at = x >= 2.5e-3 * (1 - 1e-12)
+    assert at.sum() > 5
+    assert np.allclose(v[at], 5.69 * x[at], rtol=1e-9)
+    assert abs(x[-1] - 2e-3) < 1e-7                       # and it comes back
+
+
+def test_at_stop_is_a_boolean_output_of_both_flavours(fmu_dir):
+    from harness.fmu import Fmu
+
+    for name in ("MaglevPlant", "MaglevPlantNative"):
+        f = Fmu(fmu_dir / f"{name}.fmu", "p")
+        try:
+            f.initialize(0.0, {"travel": 1e-6})
+            assert f.get(["at_stop"]) == [False]
+            f.set("u", 1.0)
+            for k in range(50):
+                f.do_step(k * TS, TS)
+            assert f.get(["at_stop"]) == [True]
+        finally:
+            f.close()
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_resolution_and_delay_shape_the_measurement(fmu_dir, flavour):
+    """y_pos is a multiple of the resolution; with delay = 3 it is x_pos three steps earlier
+    (plus the noise, rounded)."""
+    res = run(fmu_dir, flavour, mode="multiscale", amplitude=1e-3, duration=0.1, noise_pos=2.5e-9,
+              plant={"res_pos": 1e-9, "delay": 3})
+    y, x, n = res["plant.y_pos"], res["plant.x_pos"], res["plant.n_pos"]
+    q = y / 1e-9
+    assert np.max(np.abs(q - np.round(q))) < 1e-6
+    # row k (after step k): y measures x of row k-3 plus the noise input of step k, which the
+    # master records in row k-1, when it sets it
+    expect = 1e-9 * np.floor((x[:-3] + n[2:-1]) / 1e-9 + 0.5)
+    assert np.array_equal(y[3:], expect)
+    assert np.all(res["loop.y"] == x)                     # the metrics see the true position
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_the_nonlinear_plant_equals_solve_ivp(fmu_dir, flavour):
+    """force_model 1 in the conventional loop: the FMU's RK4 against solve_ivp (DOP853 at
+    1e-12) of the same law; and its linearization: a 100-nm step is the linear plant's to
+    1e-9 of the step (the push-pull force is odd in the gap: the error is cubic) while a 1-mm
+    step (a fifth of the gap) differs by tenths of a percent."""
+    gap, bias = 5e-3, 5477.53 * 5e-3 / 3.19
+    res = run(fmu_dir, flavour, mode="conventional", amplitude=1e-3, duration=0.06,
+              plant={"force_model": 1})
+    ref = oracle_loop(299, 1e-3, force=lambda g, u: em_phi(g, u, gap, bias) - u)
+    assert np.max(np.abs(res["plant.x_pos"][1:300] - ref[:, 0])) <= 1e-7 * 1e-3
+    for amplitude, lo, hi in ((100e-9, 0.0, 1e-9), (1e-3, 1e-3, 5e-2)):
+        nl = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude, plant={"force_model": 1})
+        lin = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude)
+        diff = np.max(np.abs(nl["plant.x_pos"] - lin["plant.x_pos"])) / amplitude
+        assert lo <= diff <= hi, (amplitude, diff)
+
+
+@pytest.mark.parametrize("case", [
+    dict(mode="multiscale", amplitude=2e-3, controller={"u_max": 5.0}, plant={"u_max": 5.0}),
+    dict(mode="switching", amplitude=2e-3, controller={"u_max": 8.0, "anti_windup": 0}, plant={"u_max": 8.0}),
+    dict(mode="reset", amplitude=1e-3, controller={"u_max": 8.0}, plant={"u_max": 8.0, "travel": 1.2e-3}),
+    dict(mode="multiscale", amplitude=1e-3, plant={"force_model": 1, "res_pos": 1e-9, "delay": 1},
+         noise_pos=2.5e-9),
+    dict(mode="conventional", amplitude=1e-3, plant={"force_model": 1, "gap": 4e-3}, loads=[(0.2, 0.3)]),
+])
+def test_both_flavours_agree(fmu_dir, case):
+    py, nat = (run(fmu_dir, fl, **case) for fl in FLAVOURS)
+    for key in ("plant.x_pos", "plant.x_vel", "controller.u", "controller.xi", "controller.xm_pos"):
+        # xi in mode 1 is rounding noise (~1e-19 m s): compare it on its physical scale
+        scale = max(np.max(np.abs(py[key])), case["amplitude"] * TS)
+        assert np.max(np.abs(py[key] - nat[key])) <= 1e-9 * scale, key
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+@pytest.mark.parametrize("who, name, value, says", [
+    ("controller", "u_max", 0.0, "u_max: the command limit must be > 0 (INF: no limit), got 0"),
+    ("controller", "u_max", float("nan"), "u_max: must be a number > 0 or INF (no limit), got nan"),
+    ("controller", "anti_windup", 2, "anti_windup: must be 0 (off) or 1 (conditional integration), got 2"),
+    ("plant", "travel", -1e-3, "travel: the travel must be > 0 (INF: no stops), got -0.001"),
+    ("plant", "delay", 1001, "delay: must be a whole number of steps in 0..1000, got 1001"),
+    ("plant", "force_model", 3, "force_model: must be 0 (linear) or 1 (electromagnetic), got 3"),
+    ("plant", "res_pos", -1e-9, "res_pos: the sensor resolution must be >= 0 (0: off), got -1.0000000000000001e-09"),
+    ("plant", "gap", 0.0, "gap: the air gap must be > 0, got 0"),
+])
+def test_bad_limits_are_refused_naming_the_parameter(fmu_dir, flavour, who, name, value, says):
+    from harness.master import RunError
+
+    with pytest.raises(RunError, match="invalid parameter") as exc:
+        run(fmu_dir, flavour, mode="multiscale", amplitude=1e-3, duration=0.01, **{who: {name: value}})
+    assert says in str(exc.value)
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_a_closed_gap_is_an_error_not_a_crash(fmu_dir, flavour):
+    from harness.master import RunError
+
+    with pytest.raises(RunError, match="air gap of actuator 1 closed"):
+        run(fmu_dir, flavour, mode="multiscale", amplitude=1e-3, duration=0.3,
+            plant={"force_model": 1, "travel": float("inf"), "gap": 1.2e-3})
