@@ -321,8 +321,11 @@ class TableSlave(Fmi2Slave):
         try:
             self._initialize()
             self.initialized = True
-        except Exception as exc:  # an escaping exception would be fmi2Fatal
+        except (ValueError, ArithmeticError) as exc:   # the checks' refusals (DesignError ...)
             self.fail(f"invalid parameter: {exc}")
+            self.initialized = False
+        except Exception as exc:  # a bug, not the user's parameter; escaping it would be fmi2Fatal
+            self.fail(f"initialization failed ({type(exc).__name__}): {exc}")
             self.initialized = False
 
     def _initialize(self, commit=True):

@@ -29,7 +29,7 @@ from .paper import (HOLD, LOAD, NOISE_SIGMA, REMEDIES, RUNS, STEP, experiment, r
 from .plots import eng, plt, wrap_title
 from .report import fmt_ms
 
-__all__ = ["U_MAX", "TRAVEL", "SAT_STEPS", "NL_STEPS", "BREAK_TOLERANCE", "SENSING"]
+__all__ = ["U_MAX", "TRAVEL", "TOLD_TRAVEL", "SAT_STEPS", "NL_STEPS", "BREAK_TOLERANCE", "SENSING"]
 
 #: The actuator limit of the saturation experiments (N): holding at the travel limit
 #: (2.5 mm) takes 4.29 N, so 6 N leaves 40 % of it for control; the unlimited law asks
@@ -38,6 +38,8 @@ U_MAX = 6.0
 #: The stage's hard stops (the plant's default travel, m).
 TRAVEL = 2.5e-3
 SAT_STEPS = {"1mm": 1e-3, "2mm": 2e-3, "travel": TRAVEL}
+#: The controller's ``travel`` in the run that tells the governor the stops: 2 % inside them.
+TOLD_TRAVEL = 0.98 * TRAVEL
 SAT_DURATION = 0.5
 
 
@@ -99,6 +101,17 @@ def _saturation(ctx):
         # the unlimited reference: what the paper's loop would do
         free = sim(ctx, "multiscale", amplitude=amp, duration=SAT_DURATION)
         out["steps"][step]["unlimited_u_peak_N"] = float(np.max(np.abs(free["loop.u"])))
+        if step == "travel":
+            # the governor told the travel, a little inside the stops
+            told = _merge(_limited(1), {"controller": {"travel": TOLD_TRAVEL}})
+            res = sim(ctx, "multiscale", amplitude=amp, duration=SAT_DURATION, **told)
+            out["steps"][step]["multiscale_told_travel"] = _saturation_metrics(res, amp)
+            cols[f"{step}.multiscale_told_travel.x_pos_m"] = res["loop.y"]
+            for ax in axes[row]:
+                ax.plot(res["time"] * 1e3, res["loop.y"] * 1e3, color="k", lw=1.0,
+                        label=f"multiscale, governor told travel = {TOLD_TRAVEL * 1e3:g} mm: "
+                              "stops short of the stop")
+                ax.legend(fontsize=6.5, loc="lower right")
     for ax in axes[-1]:
         ax.set_xlabel("time (ms)")
     fig.suptitle(wrap_title(
@@ -142,13 +155,19 @@ def _saturation_multiscale(r):
                      f"{fmt_ms(ms['settling_time_s'])}, saturated {ms['time_saturated_s'] * 1e3:.1f} ms, "
                      f"integral peak {ms['xi_peak_m_s']:.1e} m.s")
     tr = _sat(r, "travel", "multiscale")
+    told = r["steps"]["travel"]["multiscale_told_travel"]
+    ok &= told["time_at_stop_s"] == 0 and told["xi_peak_m_s"] < 1e-15
     parts.append(f"travel: the model passes the setpoint at the stop by "
                  f"{(tr['model_peak_m'] - TRAVEL) * 1e6:.1f} um while the stage rests on the stop, so the "
-                 f"integral takes {tr['xi_peak_m_s']:.1e} m.s and keeps it")
+                 f"integral takes {tr['xi_peak_m_s']:.1e} m.s and keeps it; with the controller's travel "
+                 f"= {TOLD_TRAVEL * 1e3:g} mm the model stops there (peak {told['peak_m'] * 1e3:.4f} mm, "
+                 f"never at the stop, integral {told['xi_peak_m_s']:.1e} m.s)")
     return ("multiscale (mode 1) with its reference governor: " + "; ".join(parts),
-            "below the stops the reference model stays feasible: little overshoot, integral at "
-            "rounding level (eq. 18 holds under saturation); the governor knows u_max, not the "
-            "travel, so a setpoint at the stop is one in contact" if ok else "NOT feasible at 1 and 2 mm")
+            "the reference model stays feasible: little overshoot, integral at rounding level "
+            "(eq. 18 holds under saturation); told the travel, the governor keeps the model "
+            "inside it: a setpoint at or beyond the stop leaves the stage at that travel, without "
+            "contact"
+            if ok else "NOT feasible at every step")
 
 
 def _saturation_remedies(r):

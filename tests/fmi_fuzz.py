@@ -746,6 +746,7 @@ VALID = {
         "q_int_track": ("log", 1e6, 1e10), "switch_time": ("lin", 0.0, 0.1),
         "ramp_time": ("lin", 0.0, 0.1), "reset_band": ("lin", 0.005, 0.5),
         "u_max": ("set", [float("inf"), 5.0, 20.0]), "anti_windup": ("set", [0, 1]),
+        "travel": ("set", [float("inf"), 2.5e-3, 1e-4]),
     },
     "plant": {
         "a11": _rel(0.8, 1.2), "a21": _rel(0.8, 1.2), "b2": _rel(0.8, 1.2),
@@ -763,7 +764,7 @@ INVALID = {
         "r_u": [-1.0, 0.0], "Ts": [0.0, -2e-4, NAN, 1e4], "mode": [7, -1, 4], "design": [2],
         "q_pos": [-1.0], "q_vel": [-1.0], "reset_band": [0.0, 1.5], "switch_time": [-1.0],
         "ramp_time": [-1.0], "q_int": [NAN, INF], "a21": [NAN, -INF], "xm0_pos": [NAN],
-        "u_max": [0.0, -5.0, NAN, -INF], "anti_windup": [2, -1],
+        "u_max": [0.0, -5.0, NAN, -INF], "anti_windup": [2, -1], "travel": [0.0, -1e-3, NAN, -INF],
     },
     "plant": {"a21": [NAN, INF], "b2": [NAN], "x0_pos": [INF, NAN], "x0_vel": [-INF],
               "u_max": [0.0, -1.0, NAN], "travel": [0.0, -1e-3, NAN, -INF], "delay": [-1, 1001],

@@ -295,7 +295,7 @@ def test_saturation_anti_windup_and_the_governor(paper):
         lq_on, lq_off = v["lq_1e12"]["anti_windup"], v["lq_1e12"]["no_anti_windup"]
         assert lq_on["xi_peak_m_s"] < 0.7 * lq_off["xi_peak_m_s"], step
         for label in v:
-            if label.startswith(("lq", "multi", "switch", "reset")):
+            if label in ("lq_1e12", "multiscale", "switching", "reset"):
                 for m in v[label].values():
                     assert m["u_peak"] <= U_MAX and m["peak_m"] <= TRAVEL * (1 + 1e-12)   # the stop, to rounding
     assert st["1mm"]["lq_1e12"]["anti_windup"]["overshoot_pct"] < 0.7 * st["1mm"]["lq_1e12"]["no_anti_windup"]["overshoot_pct"]
@@ -310,6 +310,11 @@ def test_saturation_anti_windup_and_the_governor(paper):
         assert ms["xi_peak_m_s"] < 1e-15 and ms["time_at_stop_s"] == 0 and ms["overshoot_pct"] < 3
         assert ms["time_saturated_s"] > 0                       # it rides the limit
         assert ms["model_peak_m"] <= ms["peak_m"] * (1 + 1e-9)  # the model is what the stage did
+    # told the travel, the governor keeps the model, and so the stage, inside it
+    from harness.beyond import TOLD_TRAVEL
+    told = st["travel"]["multiscale_told_travel"]
+    assert told["time_at_stop_s"] == 0 and told["xi_peak_m_s"] < 1e-15
+    assert told["peak_m"] == pytest.approx(TOLD_TRAVEL, rel=1e-9)
 
 
 def test_nonlinear_error_is_cubic_and_breaks_between_1_and_2_mm(paper):

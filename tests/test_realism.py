@@ -184,6 +184,7 @@ def test_both_flavours_agree(fmu_dir, case):
     ("controller", "u_max", 0.0, "u_max: the command limit must be > 0 (INF: no limit), got 0"),
     ("controller", "u_max", float("nan"), "u_max: must be a number > 0 or INF (no limit), got nan"),
     ("controller", "anti_windup", 2, "anti_windup: must be 0 (off) or 1 (conditional integration), got 2"),
+    ("controller", "travel", 0.0, "travel: the reference model's travel must be > 0 (INF: none), got 0"),
     ("plant", "travel", -1e-3, "travel: the travel must be > 0 (INF: no stops), got -0.001"),
     ("plant", "delay", 1001, "delay: must be a whole number of steps in 0..1000, got 1001"),
     ("plant", "force_model", 3, "force_model: must be 0 (linear) or 1 (electromagnetic), got 3"),
@@ -205,3 +206,29 @@ def test_a_closed_gap_is_an_error_not_a_crash(fmu_dir, flavour):
     with pytest.raises(RunError, match="air gap of actuator 1 closed"):
         run(fmu_dir, flavour, mode="multiscale", amplitude=1e-3, duration=0.3,
             plant={"force_model": 1, "travel": float("inf"), "gap": 1.2e-3})
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+@pytest.mark.parametrize("amplitude", [2.5e-3, 4e-3])
+def test_the_governor_told_the_travel_keeps_the_model_inside_it(fmu_dir, flavour, amplitude):
+    """A setpoint at the stop, or beyond it, with the controller's travel 2 % inside the
+    plant's stops: the model and the stage stop at that travel, never at the stop, the
+    integral stays at zero; conventional PI with the same setpoint sits on the stop."""
+    told = 0.98 * 2.5e-3
+    ms = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude, duration=0.3,
+             controller={"u_max": 6.0, "travel": told}, plant={"u_max": 6.0})
+    assert np.max(ms["controller.xm_pos"]) <= told * (1 + 1e-12)
+    assert np.max(ms["plant.x_pos"]) <= told * (1 + 1e-9) < 2.5e-3
+    assert abs(ms["plant.x_pos"][-1] - told) < 1e-12
+    assert np.max(np.abs(ms["controller.xi"])) < 1e-15
+    lq = run(fmu_dir, flavour, mode="conventional", amplitude=amplitude, duration=0.3,
+             controller={"u_max": 6.0, "travel": told}, plant={"u_max": 6.0})
+    assert lq["plant.x_pos"][-1] >= 2.5e-3 * (1 - 1e-12)   # the travel governs only the model
+
+
+def test_the_told_travel_run_is_the_same_in_both_flavours(fmu_dir):
+    kw = dict(mode="multiscale", amplitude=3e-3, duration=0.2,
+              controller={"u_max": 6.0, "travel": 2.45e-3}, plant={"u_max": 6.0})
+    py, nat = (run(fmu_dir, fl, **kw) for fl in FLAVOURS)
+    for key in ("plant.x_pos", "controller.u", "controller.xm_pos"):
+        assert np.max(np.abs(py[key] - nat[key])) <= 1e-9 * np.max(np.abs(py[key])), key

@@ -63,8 +63,9 @@ def test_the_interface_follows_the_structured_naming_convention():
     assert len(names) == len(set(names))
     assert names[:q] == [f"r[{i}]" for i in range(1, q + 1)]
     assert len(c.variables) == (q + n + r + n + q + 2 + n * n + n * r + q * n + 2 * (n + q) ** 2
-                                + r * r + 1 + n + 3 + r * n + r * q + n * q + r * q + r + 1)
-    assert names[-r - 1:] == [f"u_max[{k}]" for k in range(1, r + 1)] + ["anti_windup"]
+                                + r * r + 1 + n + 3 + r * n + r * q + n * q + r * q + r + 1 + q)
+    assert names[-r - 1 - q:] == ([f"u_max[{k}]" for k in range(1, r + 1)] + ["anti_windup"]
+                                  + [f"travel[{i}]" for i in range(1, q + 1)])
     pnames = [v.name for v in p.variables]
     assert pnames[:r] == [f"u[{k}]" for k in range(1, r + 1)]
     # the first version's plant variables, then u_max, travel, P, res, delay, force_model, gap,
@@ -165,3 +166,33 @@ def test_step_on_a_pair_drives_the_chosen_load_input_and_uses_the_declared_units
     assert metrics["load1_peak_deviation_m"] == window_metrics(sc, result)["load1_peak_deviation_m"] > 0
     assert main(argv[:-2] + ["--load-channel", "7", "--out", str(tmp_path / "p")]) == 2
     assert "--load-channel: must lie in 1..6" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("plant", [{}, {"force_model": 1, "delay": 1}])
+def test_the_six_axis_pair_under_saturation_and_the_nonlinear_force(spec_dir, plant):
+    """Each of the six actuators limited to 3 N (a 2-mm x step asks more), hard stops at
+    +-2.5 mm on x, y, z: both flavours equal (to 1e-9 of each vector's peak), every command
+    within its limit; linear plant: multiscale's governor keeps all six integrals at zero
+    and the stage off the stops, conventional PI runs into the x stop."""
+    lim = {f"u_max[{k}]": 3.0 for k in range(1, 7)}
+    runs = {}
+    for mode in ("multiscale", "conventional"):
+        kw = dict(mode=mode, pair="SixAxis", amplitude=2e-3, duration=0.25, loads=[(0.15, 0.2)],
+                  controller=dict(lim), plant=dict(lim, **plant))
+        py = simulate(Scenario(flavour="python", **kw), spec_dir)
+        nat = simulate(Scenario(flavour="native", **kw), spec_dir)
+        group = lambda col: col.split("[")[0]  # noqa: E731
+        peak = {}
+        for col in py.columns:
+            peak[group(col)] = max(peak.get(group(col), 0.0), np.max(np.abs(py[col])))
+        for col in py.columns:
+            assert np.max(np.abs(nat[col] - py[col])) <= 1e-9 * max(peak[group(col)], 1e-9), (mode, col)
+        u = np.column_stack([py[c] for c in py.columns if c.startswith("controller.u[")])
+        assert np.max(np.abs(u)) == 3.0                    # it saturates, and not beyond
+        runs[mode] = py
+    before = runs["multiscale"]["time"] < 0.15
+    xi = np.column_stack([runs["multiscale"][f"controller.xi[{i}]"] for i in range(1, 7)])
+    if not plant:
+        assert np.max(np.abs(xi[before])) < 1e-15
+        assert np.max(runs["multiscale"]["plant.x[1]"]) < 2.5e-3 * 0.9
+    assert np.max(runs["conventional"]["plant.x[1]"]) >= 2.5e-3 * (1 - 1e-12)

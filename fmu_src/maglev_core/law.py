@@ -86,10 +86,13 @@ MODES = {value: description for value, (_, _, description) in MODE_TABLE.items()
 GOVERNOR_DECAY, GOVERNOR_MAX = 1e-4, 4000
 
 
-def governor_rows(Ad, Bd, K_C, F):
-    """``(H, G)``: the model's own command ``j`` samples ahead with its setpoint held,
-    ``u_m(j) = H_j x_m + G_j r_m``, stacked for ``j = 0 .. N-1`` and the steady state (rows
-    ``(N+1) r``). The model: ``x_m[k+1] = Am x_m + Bd F r_m``, ``Am = Ad - Bd K_C``."""
+def governor_rows(Ad, Bd, K_C, F, Cp):
+    """``(H, G)``: what the reference governor bounds, ``j`` samples ahead with the model's
+    setpoint held: the model's own command and its tracked outputs, ``[u_m(j); y_m(j)] =
+    H_j x_m + G_j r_m`` (``u_m = F r_m - K_C x_m``, ``y_m = Cp x_m``), stacked for ``j = 0
+    .. N-1`` and the steady state (rows ``(N+1) (r+p)``). The model: ``x_m[k+1] = Am x_m +
+    Bd F r_m``, ``Am = Ad - Bd K_C``; N: until ``rho(Am)^N <= GOVERNOR_DECAY`` (at most
+    GOVERNOR_MAX)."""
     Am = Ad - Bd @ K_C
     n = Am.shape[0]
     rho = float(np.max(np.abs(np.linalg.eigvals(Am)))) if n else 0.0
@@ -99,12 +102,13 @@ def governor_rows(Ad, Bd, K_C, F):
     P, S = np.eye(n), np.zeros((n, F.shape[1]))      # Am^j and sum_(i<j) Am^i Bd F
     BF = Bd @ F
     for _ in range(N):
-        H.append(-K_C @ P)
-        G.append(F - K_C @ S)
+        H += [-K_C @ P, Cp @ P]
+        G += [F - K_C @ S, Cp @ S]
         S = Am @ S + BF
         P = Am @ P
-    H.append(np.zeros_like(K_C))
-    G.append(F - K_C @ np.linalg.solve(np.eye(n) - Am, BF))
+    X = np.linalg.solve(np.eye(n) - Am, BF)         # the steady state per unit r_m
+    H += [np.zeros_like(K_C), np.zeros_like(Cp)]
+    G += [F - K_C @ X, Cp @ X]
     return np.vstack(H), np.vstack(G)
 
 
@@ -152,7 +156,7 @@ class SampledLaw:
         1 (default): conditional integration while a command is saturated; 0: none.
     """
 
-    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1):
+    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1, travel=None):
         As, Bs, Cu, Du = law_matrices(A, B, Cp, design, Ts, mode)
         self.mode = mode
         self.Ts = float(Ts)
@@ -163,7 +167,10 @@ class SampledLaw:
         self._rows = tuple(tuple(row) for row in M.tolist())
         self._matvec = matvec(self._rows)           # out = M [s; w], compiled once
         self.u_max = [math.inf] * self.r if u_max is None else [float(v) for v in u_max]
-        self.limited = any(math.isfinite(v) for v in self.u_max)
+        self.travel = [math.inf] * self.p if travel is None else [float(v) for v in travel]
+        # governed: a finite command limit or travel (the model's setpoint then goes through
+        # the reference governor and the command through the saturation)
+        self.limited = any(math.isfinite(v) for v in self.u_max + self.travel)
         self.anti_windup = bool(anti_windup)
         n, r, p = self.n, self.r, self.p
         # the reference model's own command u_m = u_R + K_C (x_R - x_m), and Bd, K_I for
@@ -174,7 +181,10 @@ class SampledLaw:
         Ad, Bd = zoh(A, B, Ts)
         self._bd = tuple(tuple(row) for row in Bd.tolist())
         if self.limited:
-            self._H, self._G = governor_rows(Ad, Bd, design.K_C, F)
+            H, G = governor_rows(Ad, Bd, design.K_C, F, as_matrix("C'", Cp))
+            limits = np.array((self.u_max + self.travel) * (len(H) // (self.r + self.p)))
+            keep = np.isfinite(limits)                 # rows of an infinite limit never bind
+            self._H, self._G, self._limits = H[keep], G[keep], limits[keep]
         self._ki = tuple(tuple(row) for row in np.asarray(design.K_I, dtype=float).tolist())
         self._cp0 = tuple(tuple(row) for row in as_matrix("C'", Cp).tolist())
         self.reset()
@@ -197,7 +207,7 @@ class SampledLaw:
             xm = np.array(self.s[:self.n])
             a = self._H @ xm + self._G @ np.array(g)          # u_m(j) at lam = 0
             b = self._G @ np.array(d)                          # its change per unit lam
-            m = np.tile(self.u_max, len(a) // self.r)
+            m = self._limits
             lam = 1.0
             # a prediction beyond its limit already (by rounding, at an active limit) gives
             # lam = 0 when the step would push it further: no jump where a crosses the limit
@@ -341,9 +351,9 @@ class _SwitchingLaw(SampledLaw):
 
     STATE = SampledLaw.STATE + ("r_prev", "step_size", "since")
 
-    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1):
+    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1, travel=None):
         self._cp = _rows(as_matrix("C'", Cp))
-        super().__init__(A, B, Cp, design, Ts, mode, xm0, u_max, anti_windup)
+        super().__init__(A, B, Cp, design, Ts, mode, xm0, u_max, anti_windup, travel)
 
     def reset(self):
         super().reset()
@@ -392,8 +402,8 @@ class GainSwitchingLaw(_SwitchingLaw):
     STATE = _SwitchingLaw.STATE + ("lam",)
 
     def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time, u_max=None,
-                 anti_windup=1):
-        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0, u_max, anti_windup)
+                 anti_windup=1, travel=None):
+        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0, u_max, anti_windup, travel)
         _, _, Cu, Du = law_matrices(A, B, Cp, track, Ts, CONVENTIONAL)
         self._track_u = matvec(_rows(np.hstack([Cu, Du])))
         self._ki_track = np.array(track.K_I, dtype=float)
@@ -453,9 +463,10 @@ class IntegralResetLaw(_SwitchingLaw):
 
     STATE = _SwitchingLaw.STATE + ("frozen",)
 
-    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band, u_max=None, anti_windup=1):
+    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band, u_max=None, anti_windup=1,
+                 travel=None):
         self.reset_band = float(reset_band)
-        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0, u_max, anti_windup)
+        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0, u_max, anti_windup, travel)
 
     def reset(self):
         super().reset()

@@ -143,6 +143,8 @@ def controller_problem(iface, params):
     if not 0.0 < P["reset_band"] < 1.0:
         raise DesignError(f"reset_band: must lie in (0, 1), got {num(float(P['reset_band']))}")
     _check_vector(iface, P, "u_max", lambda v: v > 0, "the command limit must be > 0 (INF: no limit)")
+    _check_vector(iface, P, "travel", lambda v: v > 0, "the reference model's travel must be > 0 "
+                  "(INF: none)")
     _check_diagonals(iface, P)
     return P
 
@@ -181,7 +183,7 @@ def build_controller(iface, params):
     P = controller_problem(iface, params)
     design = design_of(iface, P)
     mode, args = P["mode"], (P["A"], P["B"], P["Cp"], design)
-    limits = dict(u_max=P["u_max"], anti_windup=int(P["anti_windup"]))
+    limits = dict(u_max=P["u_max"], anti_windup=int(P["anti_windup"]), travel=P["travel"])
     if mode == GAIN_SWITCHING:
         track = design_of(iface, P, "Q_track")
         law = GainSwitchingLaw(*args, track, P["Ts"], P["xm0"], P["switch_time"], P["ramp_time"],

@@ -24,9 +24,10 @@ A spec file is JSON with the keys
 ``gap``, ``F_bias``       optional, per input, the electromagnet pair of the plant's
                           ``force_model`` 1: nominal air gap (default 5e-3 m) and bias
                           force (default: the one whose negative stiffness
-                          ``F_bias / gap`` is the plant's, see :func:`_bias_default`)
+                          ``F_bias / gap`` fits the plant's A, see :func:`_bias_default`)
 ``G``                     optional (r, n): the gap change of each actuator ``G x``
-                          (default the rows of ``Cp``, the first one for r > p)
+                          (default the rows of ``Cp``; a zero row, a linear
+                          actuator, for k > p)
 ``switch_time``,          optional, modes 2 and 3 (defaults 0.03 s, 0.02 s, 0.02)
 ``ramp_time``,
 ``reset_band``
@@ -92,7 +93,8 @@ LEGACY_UNITS = {
 CONTROLLER_KEYS = {"A": 2, "B": 2, "Cp": 2, "Q": 2, "R": 2, "Q_track": 2, "xm0": 1,
                    "Ts": 0, "mode": 0, "design": 0, "switch_time": 0, "ramp_time": 0,
                    "reset_band": 0, "r": 1, "y": 1, "u": 1, "xm": 1, "xi": 1,
-                   "K_C": 2, "K_I": 2, "N_x": 2, "N_u": 2, "u_max": 1, "anti_windup": 0}
+                   "K_C": 2, "K_I": 2, "N_x": 2, "N_u": 2, "u_max": 1, "anti_windup": 0,
+                   "travel": 1}
 PLANT_KEYS = {"A": 2, "B": 2, "x0": 1, "u": 1, "d": 1, "n": 1, "y": 1, "x": 1,
               "u_max": 1, "travel": 1, "P": 2, "res": 1, "delay": 0, "at_stop": 0,
               "force_model": 0, "gap": 1, "F_bias": 1, "G": 2}
@@ -294,7 +296,7 @@ def load_spec(source):
     if "F_bias" in raw:
         F_bias = limits("F_bias", r, None)
     else:
-        F_bias = np.array([_bias_default(A, B, G, k, gap[k]) for k in range(r)])
+        F_bias = _bias_default(A, B, G, gap)
     return Spec(name=name, A=A, B=B, Cp=Cp, Q=Q, R=R, Ts=scalars["Ts"], x0=x0, Q_track=Q_track,
                 switch_time=scalars["switch_time"], ramp_time=scalars["ramp_time"],
                 reset_band=scalars["reset_band"], setpoint=setpoint, state_names=state_names,
@@ -304,15 +306,18 @@ def load_spec(source):
                 travel=travel, gap=gap, F_bias=F_bias, G=G)
 
 
-def _bias_default(A, B, G, k, gap):
-    """The bias force of actuator k whose negative stiffness is the plant's: with the gap
-    coordinate g = G[k] x, the stiffness of the law is F_bias / gap (plant.py), which A
-    carries as b a21 for the maglev (A[2,1] = b2 F_bias / gap); in general the component
-    of the column A G[k]' along B[:, k], times gap. 1 if that is not positive."""
-    b = B[:, k]
-    bb = float(b @ b)
-    stiffness = float(b @ (A @ G[k])) / bb if bb > 0 else 0.0
-    return stiffness * gap if stiffness > 0 else 1.0
+def _bias_default(A, B, G, gap):
+    """The bias forces whose negative stiffnesses are the plant's: the law's linear
+    stiffness is ``F_bias / gap`` per actuator (plant.py), so actuators of stiffness ``s``
+    add ``B diag(s) G`` to A; ``s`` is the least-squares fit of that to A (over all of A's
+    entries; for the maglev axis exact: ``A[2,1] = b2 s``, s = a21 / b2), times the gap.
+    An actuator whose fitted stiffness is not positive (or has no gap change) gets 1 N.
+    Only the nonlinearity's strength depends on it: the law minus its own linear part is
+    added, so the linearization is (A, B) whatever F_bias is."""
+    r = B.shape[1]
+    basis = np.column_stack([np.outer(B[:, k], G[k]).ravel() for k in range(r)])
+    s = np.linalg.lstsq(basis, A.ravel(), rcond=None)[0] if basis.any() else np.zeros(r)
+    return np.array([float(s[k] * gap[k]) if s[k] > 0 and G[k].any() else 1.0 for k in range(r)])
 
 
 def builtin_spec(name):
@@ -451,7 +456,7 @@ def _problem_base(spec, kind):
             "r": np.zeros(p), "y": np.zeros(n), "u": np.zeros(r), "xm": np.zeros(n),
             "xi": np.zeros(p), "K_C": np.zeros((r, n)), "K_I": np.zeros((r, p)),
             "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p)), "u_max": spec.u_max.copy(),
-            "anti_windup": 1}
+            "anti_windup": 1, "travel": np.full(p, np.inf)}
 
 
 _MODE_TEXT = "Control law: " + ", ".join(f"{value} {text}" for value, (_, _, text) in MODE_TABLE.items())
@@ -470,6 +475,11 @@ _U_MAX_TEXT = ("limit of the command: |u| <= u_max, > 0; INF: no limit (default)
                "limit the reference model's setpoint is governed so that the model's own "
                "command stays within it (a reference governor), and in mode 1 the command "
                "follows that setpoint")
+
+_GOV_TRAVEL_TEXT = ("that the reference model respects (mode 1): with a finite value the "
+                    "reference governor also keeps the model's output within +-travel, so a "
+                    "setpoint at or beyond the plant's stops is approached without passing "
+                    "them; > 0, INF: not constrained (default). Set it to the plant's travel")
 
 
 def _par(name, unit, description, start, *targets, type_="Real"):
@@ -555,6 +565,9 @@ def _structured_controller(spec):
     rows += [_par(f"u_max[{k + 1}]", unit(iu[k]), f"Command {k + 1} ({spec.input_names[k]}) "
                   f"{_U_MAX_TEXT}", float(spec.u_max[k]), ("u_max", k)) for k in range(r)]
     rows += [_par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer")]
+    rows += [_par(f"travel[{i + 1}]", unit(ou[i]), f"Travel of tracked output {i + 1} "
+                  f"({spec.output_names[i]}) {_GOV_TRAVEL_TEXT}", math.inf, ("travel", i))
+             for i in range(p)]
     labels = {key: key for key in CONTROLLER_KEYS}
     return Interface("controller", spec, rows, _problem_base(spec, "controller"), labels, used, True)
 
@@ -650,6 +663,7 @@ def _scalar_controller(spec):
         Var("N_u", "Real", "calculatedParameter", "fixed", "N/m", "Setpoint feedforward u_R = N_u r", None, (("N_u", 0, 0),)),
         _par("u_max", "N", f"Force {_U_MAX_TEXT}", float(spec.u_max[0]), ("u_max", 0)),
         _par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer"),
+        _par("travel", "m", f"Travel of the position {_GOV_TRAVEL_TEXT}", math.inf, ("travel", 0)),
     ]
     # the scalar interface has a diagonal Q and mode 2's Q_track shares q_pos and q_vel
     base = _problem_base(spec, "controller")
@@ -723,7 +737,9 @@ def _realism(spec, unit, su, iu, structured):
     rows += [_par(name("gap", k), unit({"m": 1}), f"force_model 1: nominal air gap of actuator "
                   f"{k + 1}, > the travel, finite", float(spec.gap[k]), ("gap", k)) for k in range(r)]
     rows += [_par(name("F_bias", k), unit(iu[k]), f"force_model 1: bias force of actuator "
-                  f"{k + 1} (default: the one whose negative stiffness F_bias/gap is the plant's)",
+                  f"{k + 1} (default: the bias whose negative stiffness F_bias/gap fits the plant's A; "
+                  "it sets the strength of the nonlinearity only, the linearization is A, B "
+                  "whatever it is)",
                   float(spec.F_bias[k]), ("F_bias", k)) for k in range(r)]
     if structured:
         rows += [_par(name("G", k, j), unit(_combine((su[j], -1), ({"m": 1}, 1))),

@@ -128,6 +128,12 @@ static int governor(ModelState *m, const double *Ad, const double *K_C, char *wh
             for (j = 0; j < NX; ++j) acc += K_C[k * NX + j] * X[j * NP + i];
             m->Ginf[k * NP + i] = m->F[k * NP + i] - acc;
         }
+    for (k = 0; k < NP; ++k)                           /* Yinf = Cp (I - Am)^-1 Bd F */
+        for (i = 0; i < NP; ++i) {
+            double acc = 0.0;
+            for (j = 0; j < NX; ++j) acc += m->Cp[k * NX + j] * X[j * NP + i];
+            m->Yinf[k * NP + i] = acc;
+        }
     return 1;
 }
 
@@ -175,6 +181,9 @@ int model_exit_initialization(State *s, char *why, size_t len)
                  number(m->reset_band, x, sizeof x));
     if (!body[0])
         check_vector(s, &SRC_u_max, 1, "the command limit must be > 0 (INF: no limit)", body, sizeof body);
+    if (!body[0])
+        check_vector(s, &SRC_travel, 1, "the reference model's travel must be > 0 (INF: none)", body,
+                     sizeof body);
     source_values(s, &SRC_A, A);
     source_values(s, &SRC_B, B);
     source_values(s, &SRC_Cp, Cp);
@@ -224,9 +233,12 @@ int model_exit_initialization(State *s, char *why, size_t len)
     }
     memcpy(m->Bd, Bd, sizeof m->Bd);
     source_values(s, &SRC_u_max, m->u_max);
+    source_values(s, &SRC_travel, m->travel);
     m->limited = 0;
     for (k = 0; k < NU; ++k)
         if (isfinite(m->u_max[k])) m->limited = 1;
+    for (k = 0; k < NP; ++k)
+        if (isfinite(m->travel[k])) m->limited = 1;
     m->anti_windup = (int)source_value(s, &SRC_anti_windup);
     if (m->limited && !governor(m, Ad, K_C, why, len)) return 0;
     m->k_switch = (long long)floor(times[0] / Ts + 0.5);      /* law.py's sample_count */
@@ -356,7 +368,8 @@ static double bound(double lam, double a, double b, double mx)
 }
 
 /* The reference model's governed setpoint (law.py's _govern): the largest step toward r
- * such that, with r_m held, the model's own command stays within u_max at each of the
+ * such that, with r_m held, the model's own command stays within u_max and its tracked
+ * outputs within the travel at each of the
  * next gov_n samples and in its steady state; wm = [r_m; y]. The predictions run forward
  * from x_m (a: with r_gov, b: the response to r - r_gov) instead of law.py's stored rows. */
 static void govern(ModelState *m, const double *w, double *wm)
@@ -392,6 +405,22 @@ static void govern(ModelState *m, const double *w, double *wm)
                     }
                 }
                 lam = bound(lam, a, b, m->u_max[k]);
+            }
+            for (i = 0; i < NP; ++i) {                 /* the model's tracked outputs */
+                double a = 0.0, b = 0.0;
+                if (!isfinite(m->travel[i])) continue;
+                if (n < m->gov_n) {
+                    for (j = 0; j < NX; ++j) {
+                        a += m->Cp[i * NX + j] * xa[j];
+                        b += m->Cp[i * NX + j] * xb[j];
+                    }
+                } else {
+                    for (j = 0; j < NP; ++j) {
+                        a += m->Yinf[i * NP + j] * m->r_gov[j];
+                        b += m->Yinf[i * NP + j] * d[j];
+                    }
+                }
+                lam = bound(lam, a, b, m->travel[i]);
             }
             if (n + 1 >= m->gov_n) continue;
             for (j = 0; j < NX; ++j) {
