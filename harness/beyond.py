@@ -64,7 +64,7 @@ def _saturation_metrics(res, amplitude):
     h = float(t[1] - t[0])
     # row k holds the command of step k: it acts for one step
     m["time_saturated_s"] = float(np.count_nonzero(np.abs(u[:-1]) >= U_MAX * (1 - 1e-12)) * h)
-    m["time_at_stop_s"] = float(np.count_nonzero(np.abs(x[1:]) >= TRAVEL * (1 - 1e-9)) * h)
+    m["time_at_stop_s"] = float(np.count_nonzero(res["plant.at_stop"][1:]) * h)   # the FMU's output
     m["xi_peak_m_s"] = float(np.max(np.abs(res["controller.xi"])))
     m["peak_m"] = float(np.max(x))
     m["model_peak_m"] = float(np.max(res["controller.xm_pos"]))

@@ -454,6 +454,8 @@ def cmd_step(args):
     if loads:
         print()
         print(_table(loads, LOAD_KEYS))
+    if metrics.get("time_at_stop_s"):
+        print(f"\nat a travel stop (plant.at_stop) for {metrics['time_at_stop_s'] * 1e3:g} ms of the run")
     print(f"wrote {args.out}/result.csv, metrics.json, response.png")
 
 

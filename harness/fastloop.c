@@ -5,7 +5,8 @@
  *
  * For each communication step k and each FMU in Gauss-Seidel order: the source
  * samples and the connected outputs are put into the FMU's input row, then
- * fmi2SetReal, fmi2DoStep(t0 + k h, h), fmi2GetReal into the next output row.
+ * fmi2SetReal, fmi2DoStep(t0 + k h, h), fmi2GetReal into the next output row (and,
+ * for an FMU with Boolean outputs, fmi2GetBoolean into the next Boolean row).
  * The rows are those of ring buffers of `rows` rows (row = k mod rows).
  */
 #include <stddef.h>
@@ -13,6 +14,7 @@
 typedef int (*SetReal)(void *c, const unsigned *vr, size_t n, const double *v);
 typedef int (*DoStep)(void *c, double t, double h, int no_set_prior);
 typedef int (*GetReal)(void *c, const unsigned *vr, size_t n, double *v);
+typedef int (*GetBoolean)(void *c, const unsigned *vr, size_t n, int *v);
 
 typedef struct {
     void *component;
@@ -32,10 +34,15 @@ typedef struct {
     int n_sources;
     const int *source_col;           /* input column fed by a source */
     const double *const *source;     /* its samples of this chunk: step k at k - k_base */
+    GetBoolean get_boolean;
+    const unsigned *bout_vrs;
+    int *bout_rows;                  /* rows x n_bout (fmi2Boolean) */
+    int n_bout;
 } Port;
 
 /* Steps k_from .. k_to - 1. Returns -1, or the step k of a failed call with *which =
- * 3 * port + (0 fmi2SetReal, 1 fmi2DoStep, 2 fmi2GetReal) and *status its status. */
+ * 4 * port + (0 fmi2SetReal, 1 fmi2DoStep, 2 fmi2GetReal, 3 fmi2GetBoolean) and *status
+ * its status. */
 long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k_to, long long rows,
                          long long k_base, double t0, double h, int *which, int *status)
 {
@@ -54,11 +61,16 @@ long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k
                                                    + p->link_scol[j]];
             }
             s = p->set_real(p->component, p->in_vrs, (size_t)p->n_in, in);
-            if (s > 1) { *which = 3 * i; *status = s; return k; }
+            if (s > 1) { *which = 4 * i; *status = s; return k; }
             s = p->do_step(p->component, t, h, 1);
-            if (s > 1) { *which = 3 * i + 1; *status = s; return k; }
+            if (s > 1) { *which = 4 * i + 1; *status = s; return k; }
             s = p->get_real(p->component, p->out_vrs, (size_t)p->n_out, p->out_rows + next * p->n_out);
-            if (s > 1) { *which = 3 * i + 2; *status = s; return k; }
+            if (s > 1) { *which = 4 * i + 2; *status = s; return k; }
+            if (p->n_bout) {
+                s = p->get_boolean(p->component, p->bout_vrs, (size_t)p->n_bout,
+                                   p->bout_rows + next * p->n_bout);
+                if (s > 1) { *which = 4 * i + 3; *status = s; return k; }
+            }
         }
     }
     return -1;

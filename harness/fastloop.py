@@ -33,7 +33,9 @@ class Port(ctypes.Structure):
                 ("link_port", _P(ctypes.c_int)), ("link_scol", _P(ctypes.c_int)),
                 ("link_same", _P(ctypes.c_int)),
                 ("n_sources", ctypes.c_int), ("source_col", _P(ctypes.c_int)),
-                ("source", _P(_P(ctypes.c_double)))]
+                ("source", _P(_P(ctypes.c_double))),
+                ("get_boolean", ctypes.c_void_p), ("bout_vrs", _P(ctypes.c_uint)),
+                ("bout_rows", _P(ctypes.c_int)), ("n_bout", ctypes.c_int)]
 
 
 def _build():
@@ -88,8 +90,10 @@ def ports_of(algorithm):
 
     ports = (Port * len(seq))()
     for port, p in zip(ports, seq):
-        component, set_real, do_step, get_real = p.fmu.raw_addresses()
+        component, set_real, do_step, get_real, get_boolean = p.fmu.raw_addresses()
         port.component, port.set_real, port.do_step, port.get_real = component, set_real, do_step, get_real
+        port.get_boolean, port.bout_vrs, port.n_bout = get_boolean, p.bout_vrs, p.n_bout
+        port.bout_rows = ctypes.cast(p.bout_flat, _P(ctypes.c_int))
         port.in_vrs, port.out_vrs = p.in_vrs, p.out_vrs
         port.in_rows = ctypes.cast(p.in_flat, _P(ctypes.c_double))
         port.out_rows = ctypes.cast(p.out_flat, _P(ctypes.c_double))

@@ -146,6 +146,7 @@ class Fmu:
         dll = self._slave.dll
         self._set_real = _SET(("fmi2SetReal", dll))
         self._get_real = _SET(("fmi2GetReal", dll))
+        self._get_boolean = _SET(("fmi2GetBoolean", dll))
         self._do_step = _STEP(("fmi2DoStep", dll))
         self.component = None
 
@@ -294,19 +295,26 @@ class Fmu:
         """``fmi2GetReal`` of ``n`` values written to the float64 buffer at ``address``."""
         self.check("fmi2GetReal", self._get_real(self.component, vrs, n, address))
 
+    def get_boolean_at(self, vrs, address, n):
+        """``fmi2GetBoolean`` of ``n`` values written to the fmi2Boolean (int) buffer at ``address``."""
+        self.check("fmi2GetBoolean", self._get_boolean(self.component, vrs, n, address))
+
     def do_step(self, t, h):
         self.check("fmi2DoStep", self._do_step(self.component, t, h, 1))
 
     def raw_addresses(self):
-        """``(component, fmi2SetReal, fmi2DoStep, fmi2GetReal)`` as raw addresses, for the C loop."""
+        """``(component, fmi2SetReal, fmi2DoStep, fmi2GetReal, fmi2GetBoolean)`` as raw
+        addresses, for the C loop."""
         dll = self._slave.dll
         return (self.component, *(ctypes.cast(getattr(dll, f), ctypes.c_void_p).value
-                                  for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")))
+                                  for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal",
+                                            "fmi2GetBoolean")))
 
     def raw_calls(self):
-        """The per-step fast path: ``(component, set_real, do_step, get_real)``, plain ctypes
-        functions taking raw addresses and returning the status (check it with :meth:`check`)."""
-        return self.component, self._set_real, self._do_step, self._get_real
+        """The per-step fast path: ``(component, set_real, do_step, get_real, get_boolean)``,
+        plain ctypes functions taking raw addresses and returning the status (check it with
+        :meth:`check`)."""
+        return self.component, self._set_real, self._do_step, self._get_real, self._get_boolean
 
     def __enter__(self):
         return self

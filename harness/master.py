@@ -37,7 +37,7 @@ from .signals import Source
 __all__ = ["Connection", "RunError", "Result", "Algorithm", "Recorder", "run", "ORDERS"]
 
 ORDERS = ("gauss-seidel", "jacobi")
-_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")
+_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetBoolean")
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,13 @@ class _Port:
         self.out_vrs = (ctypes.c_uint * max(1, self.n_out))(*[fmu.vr(v) for v in self.outputs])
         self.in_flat = (ctypes.c_double * max(1, self.IN.size)).from_buffer(self.IN)
         self.out_flat = (ctypes.c_double * max(1, self.OUT.size)).from_buffer(self.OUT)
+        # Boolean outputs (the plant's at_stop), recorded as 0/1 columns after the Reals
+        self.bool_outputs = [v.name for v in fmu.md.modelVariables
+                             if v.causality == "output" and v.type == "Boolean"]
+        self.n_bout = len(self.bool_outputs)
+        self.BOUT = np.zeros((rows, max(1, self.n_bout)), dtype=np.intc)
+        self.bout_vrs = (ctypes.c_uint * max(1, self.n_bout))(*[fmu.vr(v) for v in self.bool_outputs])
+        self.bout_flat = (ctypes.c_int * max(1, self.BOUT.size)).from_buffer(self.BOUT)
         self.links = []          # (input column, source port, source column, same-step)
 
 
@@ -156,6 +163,9 @@ class Algorithm:
         for p in self.sequence:
             row = k % self.rows
             p.fmu.get_real_at(p.out_vrs, ctypes.addressof(p.out_flat) + 8 * row * p.n_out, p.n_out)
+            if p.n_bout:
+                p.fmu.get_boolean_at(p.bout_vrs, ctypes.addressof(p.bout_flat) + 4 * row * p.n_bout,
+                                     p.n_bout)
 
     def steps(self, k_from, k_to, recorder=None, progress=False):
         """Communication steps ``k_from .. k_to - 1``; raises FmuError at a failed call.
@@ -181,8 +191,8 @@ class Algorithm:
             if fast is not None:
                 failed = fast(ports, len(self.sequence), k, end, self.rows, k, self.t0, self.h,
                               ctypes.byref(which), ctypes.byref(status))
-                failure = None if failed < 0 else (failed, self.sequence[which.value // 3].fmu,
-                                                    _CALLS[which.value % 3], status.value)
+                failure = None if failed < 0 else (failed, self.sequence[which.value // 4].fmu,
+                                                    _CALLS[which.value % 4], status.value)
             else:
                 failure = self._python_steps(k, end, k)
             done = end if failure is None else failure[0]
@@ -203,13 +213,15 @@ class Algorithm:
         plan = [(p.fmu, *p.fmu.raw_calls(), p.in_vrs, p.out_vrs, p.n_in, p.n_out, p.in_flat,
                  ctypes.addressof(p.in_flat), ctypes.addressof(p.out_flat), 8 * p.n_in, 8 * p.n_out,
                  [(col, src.out_flat, src.n_out, scol, same) for col, src, scol, same in p.links],
-                 [(col, buf) for col, port, _, buf in self.sources if port is p])
+                 [(col, buf) for col, port, _, buf in self.sources if port is p],
+                 p.bout_vrs, p.n_bout, ctypes.addressof(p.bout_flat), 4 * p.n_bout)
                 for p in self.sequence]
         for k in range(k_from, k_to):
             t = t0 + k * h
             row, nxt = k % R, (k + 1) % R
-            for (fmu, comp, set_real, do_step, get_real, in_vrs, out_vrs, n_in, n_out, in_flat,
-                 in_addr, out_addr, in_stride, out_stride, links, sources) in plan:
+            for (fmu, comp, set_real, do_step, get_real, get_boolean, in_vrs, out_vrs, n_in, n_out,
+                 in_flat, in_addr, out_addr, in_stride, out_stride, links, sources, bout_vrs,
+                 n_bout, bout_addr, bout_stride) in plan:
                 base = row * n_in
                 for col, buf in sources:
                     in_flat[base + col] = buf[k - k_base]
@@ -224,6 +236,10 @@ class Algorithm:
                 s = get_real(comp, out_vrs, n_out, out_addr + nxt * out_stride)
                 if s > 1:
                     return k, fmu, "fmi2GetReal", s
+                if n_bout:
+                    s = get_boolean(comp, bout_vrs, n_bout, bout_addr + nxt * bout_stride)
+                    if s > 1:
+                        return k, fmu, "fmi2GetBoolean", s
         return None
 
     def columns(self):
@@ -236,6 +252,9 @@ class Algorithm:
             for j, var in enumerate(p.outputs):
                 names.append(f"{p.fmu.name}.{var}")
                 where.append((p, "OUT", j))
+            for j, var in enumerate(p.bool_outputs):
+                names.append(f"{p.fmu.name}.{var}")
+                where.append((p, "BOUT", j))
         return names, where
 
 
@@ -284,6 +303,8 @@ class Recorder:
             col += p.n_in
             block[:, col:col + p.n_out] = p.OUT[rows]
             col += p.n_out
+            block[:, col:col + p.n_bout] = p.BOUT[rows, :p.n_bout] != 0
+            col += p.n_bout
         return block
 
     def keep_range(self, a, b):
@@ -327,7 +348,8 @@ class Recorder:
             table = np.zeros(rows, dtype=dtype)
             table["time"] = self.alg.t0 + np.arange(rows) * self.alg.h
             for name, (port, kind, j) in zip(self.names, self._where):
-                table[name] = (port.IN if kind == "IN" else port.OUT)[:rows, j]
+                table[name] = (port.BOUT[:rows, j] != 0 if kind == "BOUT" else
+                               (port.IN if kind == "IN" else port.OUT)[:rows, j])
             return table
         data = np.vstack(self._chunks) if self._chunks else np.zeros((0, len(self.names) + 1))
         table = np.zeros(len(data), dtype=dtype)

@@ -190,10 +190,12 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
 
 
 def _inputs_outputs(fmu, loop, signals, inst):
-    """The record's columns of one FMU, as the master orders them: inputs, then Real outputs."""
+    """The record's columns of one FMU, as the master orders them: inputs, then Real outputs,
+    then Boolean outputs."""
     inputs = [c.dst_var for c in loop.connections if c.dst == inst]
     inputs += [var for (i, var) in signals if i == inst and var not in inputs]
-    outputs = [v.name for v in fmu.md.modelVariables if v.causality == "output" and v.type == "Real"]
+    outputs = [v.name for kind in ("Real", "Boolean") for v in fmu.md.modelVariables
+               if v.causality == "output" and v.type == kind]
     return inputs + outputs
 
 
@@ -239,6 +241,8 @@ def window_metrics(sc, result):
     out = step_metrics(t[win], y[win], u[win], y0=y[0], target=sc.amplitude, t_step=sc.step_time)
     for i, (at, value, lm) in enumerate(_load_windows(sc, result)):
         out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
+    if "plant.at_stop" in result.columns:   # the plant's Boolean output: steps ended at a stop
+        out["time_at_stop_s"] = float(np.count_nonzero(result["plant.at_stop"][1:]) * sc.h)
     return out
 
 

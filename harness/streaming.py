@@ -160,8 +160,14 @@ class StreamingMetrics:
         self.loads = [(at, value, _Load(first(at), first(end_of(at)), at, t0, h))
                       for at, value in sorted(sc.loads)]
         self.u_peaks = np.zeros(len(self.u_cols))
+        self.h = h
+        # the plant's Boolean output at_stop, when it has one: steps that ended at a stop
+        self.stop_col = col.get("plant.at_stop")
+        self.stop_steps = 0
 
     def __call__(self, k, rows):
+        if self.stop_col is not None:
+            self.stop_steps += int(np.count_nonzero(rows[k >= 1, self.stop_col]))
         t = rows[:, 0]
         y = sum(c * rows[:, j] for c, j in self.y_cols)
         U = rows[:, self.u_cols]
@@ -181,6 +187,8 @@ class StreamingMetrics:
         out = self._with_u(self.main)
         for i, (_, _, window) in enumerate(self.loads):
             out.update({f"load{i + 1}_{k}": v for k, v in window.result().items()})
+        if self.stop_col is not None:
+            out["time_at_stop_s"] = float(self.stop_steps * self.h)
         return out
 
     def segment_metrics(self):

@@ -232,3 +232,29 @@ def test_the_told_travel_run_is_the_same_in_both_flavours(fmu_dir):
     py, nat = (run(fmu_dir, fl, **kw) for fl in FLAVOURS)
     for key in ("plant.x_pos", "controller.u", "controller.xm_pos"):
         assert np.max(np.abs(py[key] - nat[key])) <= 1e-9 * np.max(np.abs(py[key])), key
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+def test_at_stop_is_recorded_by_every_loop_and_counted_in_the_metrics(fmu_dir, flavour, monkeypatch, tmp_path):
+    """The master records Boolean outputs (0/1 columns): plant.at_stop is true exactly where
+    the stage ended a step on a stop; the compiled loop and the Python loop give the same
+    table; window metrics count the steps at the stop, also from a record of every 5th row."""
+    import harness.master as master
+    from harness.scenario import Scenario, simulate, window_metrics
+
+    kw = dict(mode="conventional", amplitude=2e-3, duration=0.1, flavour=flavour,
+              controller={"u_max": 6.0, "anti_windup": 0}, plant={"u_max": 6.0})
+    fast = simulate(Scenario(**kw), fmu_dir)
+    stop, x = fast["plant.at_stop"], fast["plant.x_pos"]
+    assert set(np.unique(stop)) == {0.0, 1.0}
+    assert np.array_equal(stop == 1.0, np.abs(x) >= 2.5e-3 * (1 - 1e-12))
+    m = window_metrics(Scenario(**kw), fast)
+    assert m["time_at_stop_s"] == pytest.approx(np.count_nonzero(stop[1:]) * TS, abs=1e-15)
+    assert m["time_at_stop_s"] > 0.01
+    sparse = simulate(Scenario(**kw), fmu_dir, every=5)
+    assert window_metrics(Scenario(**kw), sparse)["time_at_stop_s"] == pytest.approx(m["time_at_stop_s"], abs=1e-15)
+    monkeypatch.setattr(master, "loop", lambda: None)           # the Python loop
+    slow = simulate(Scenario(**kw), fmu_dir)
+    assert fast.columns == slow.columns
+    for c in fast.columns:
+        assert np.array_equal(fast[c], slow[c]), c
