@@ -317,16 +317,22 @@ def test_saturation_anti_windup_and_the_governor(paper):
     assert told["peak_m"] == pytest.approx(TOLD_TRAVEL, rel=1e-9)
 
 
-def test_nonlinear_error_is_cubic_and_breaks_between_1_and_2_mm(paper):
+def test_nonlinear_consistency_breaks_by_the_range_first_then_by_the_force_law(paper):
     _, s = paper
     r = s["nonlinear"]
-    d = {k: v["deviation"] for k, v in r["steps"].items()}
-    # push-pull force odd in the gap: the normalized error grows as the step squared
+    st = r["steps"]
     for sign in "+-":
-        assert d[f"{sign}1e-05"] / d[f"{sign}1e-06"] == pytest.approx(100, rel=0.02)
-        assert d[f"{sign}0.0001"] / d[f"{sign}1e-05"] == pytest.approx(100, rel=0.02)
-    assert d["+1e-07"] < 1e-9 and d["+0.001"] < 0.01 < d["+0.002"]
-    assert 1e-3 < r["break_up_m"] < 2e-3 and 1e-3 < r["break_down_m"] < 2e-3
+        d = {a: st[f"{sign}{a:g}"] for a in (1e-6, 1e-5, 1e-4, 5e-4, 1e-3, 2e-3)}
+        # push-pull force odd in the gap: the force law's normalized error grows as the step squared
+        assert d[1e-5]["force_law"] / d[1e-6]["force_law"] == pytest.approx(100, rel=0.02)
+        assert d[1e-4]["force_law"] / d[1e-5]["force_law"] == pytest.approx(100, rel=0.02)
+        # below the range (the unlimited law asks 14.8 N per mm, the pair gives 8.585 N) the
+        # limited linear loop is linear: its normalized response is the 100-nm one
+        assert d[5e-4]["range"] < 1e-12
+        assert d[1e-3]["range"] > 0.01 and d[1e-3]["force_law"] < 0.01 < d[2e-3]["force_law"]
+        assert d[5e-4]["consistency"] < 0.01 < d[1e-3]["consistency"]
+    assert 0.5e-3 < r["break_consistency_up_m"] < 0.75e-3 and 0.5e-3 < r["break_range_up_m"] < 0.75e-3
+    assert 1.5e-3 < r["break_force_law_up_m"] < 2e-3 and 1.5e-3 < r["break_force_law_down_m"] < 2e-3
 
 
 def test_delay_and_quantization(paper):

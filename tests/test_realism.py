@@ -154,11 +154,15 @@ def test_the_nonlinear_plant_equals_solve_ivp(fmu_dir, flavour):
     gap, bias = 5e-3, 5477.53 * 5e-3 / 3.19
     res = run(fmu_dir, flavour, mode="conventional", amplitude=1e-3, duration=0.06,
               plant={"force_model": 1})
-    ref = oracle_loop(299, 1e-3, force=lambda g, u: em_phi(g, u, gap, bias) - u)
+    # the coil currents cannot reverse: the pair takes |u| <= F_bias (the law asks 14.8 N)
+    ref = oracle_loop(299, 1e-3, force=lambda g, u: em_phi(g, min(max(u, -bias), bias), gap, bias) - u)
     assert np.max(np.abs(res["plant.x_pos"][1:300] - ref[:, 0])) <= 1e-7 * 1e-3
     for amplitude, lo, hi in ((100e-9, 0.0, 1e-9), (1e-3, 1e-3, 5e-2)):
-        nl = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude, plant={"force_model": 1})
-        lin = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude)
+        # the same limit (F_bias) in both, known to the controller: only the force law differs
+        lim = {"controller": {"u_max": bias}, "plant": {"u_max": bias}}
+        nl = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude, controller=lim["controller"],
+                 plant={"force_model": 1, **lim["plant"]})
+        lin = run(fmu_dir, flavour, mode="multiscale", amplitude=amplitude, **lim)
         diff = np.max(np.abs(nl["plant.x_pos"] - lin["plant.x_pos"])) / amplitude
         assert lo <= diff <= hi, (amplitude, diff)
 

@@ -38,7 +38,8 @@ def em_force(g, u, gap, F_bias):
     """The force of an electromagnet pair (force_model 1) in place of the command ``u``.
 
     Two opposed magnets with a bias ``F_bias`` at the nominal gap ``gap``, the command
-    splitting their currents, and ``g`` the gap change::
+    splitting their currents ``i0 (1 +- a)`` (so ``|u| <= F_bias``: a coil current cannot
+    reverse; the plant clips the command to it), and ``g`` the gap change::
 
         F = F_bias/4 [(1 + a)^2 / (1 - e)^2 - (1 - a)^2 / (1 + e)^2] - F_bias e,
         a = u / F_bias,  e = g / gap
@@ -272,7 +273,10 @@ class PlantStepper:
         if self.limited:
             u = [min(max(v, -m), m) for v, m in zip(u, self.u_max)]
         if self.force_model:
-            x = self._rk4(list(u), [0.0] * self.r if d is None else list(d), h)
+            # the coil currents i0 (1 +- u / F_bias) cannot reverse: |u| <= F_bias (beyond it
+            # the pair's force is no longer monotonic in the command)
+            u = [min(max(v, -b), b) for v, b in zip(u, self._bias)]
+            x = self._rk4(u, [0.0] * self.r if d is None else list(d), h)
         else:
             f = list(u) if d is None else [a + b for a, b in zip(u, d)]
             if h != self._h:

@@ -732,14 +732,14 @@ def _realism(spec, unit, su, iu, structured):
     rows += [_par("force_model", None, "Actuator force law: 0 linear (x' = A x + B (u + d), exact "
                   "ZOH; default), 1 electromagnetic pair: actuator k applies F_bias/4 [(1 + "
                   "u/F_bias)^2/(1 - g/gap)^2 - (1 - u/F_bias)^2/(1 + g/gap)^2] - (F_bias/gap) g "
-                  "in place of u, with g its gap change (linearization at g = u = 0: exactly A, "
-                  "B), integrated by RK4", 0, ("force_model",), type_="Integer")]
+                  "in place of u, with g its gap change and u within +-F_bias (the coil currents "
+                  "i0 (1 +- u/F_bias) cannot reverse; linearization at g = u = 0: exactly A, B), "
+                  "integrated by RK4", 0, ("force_model",), type_="Integer")]
     rows += [_par(name("gap", k), unit({"m": 1}), f"force_model 1: nominal air gap of actuator "
                   f"{k + 1}, > the travel, finite", float(spec.gap[k]), ("gap", k)) for k in range(r)]
     rows += [_par(name("F_bias", k), unit(iu[k]), f"force_model 1: bias force of actuator "
-                  f"{k + 1} (default: the bias whose negative stiffness F_bias/gap fits the plant's A; "
-                  "it sets the strength of the nonlinearity only, the linearization is A, B "
-                  "whatever it is)",
+                  f"{k + 1}, also the largest command it takes (default: the bias whose negative "
+                  "stiffness F_bias/gap fits the plant's A; the linearization is A, B whatever it is)",
                   float(spec.F_bias[k]), ("F_bias", k)) for k in range(r)]
     if structured:
         rows += [_par(name("G", k, j), unit(_combine((su[j], -1), ({"m": 1}, 1))),

@@ -190,6 +190,8 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
         !read_inputs(s, &SRC_n, n, why, len))
         return 0;
     for (k = 0; k < NU; ++k) u[k] = fmin(fmax(u[k], -m->u_max[k]), m->u_max[k]);
+    if (m->force_model)        /* plant.py: the coil currents i0 (1 +- u/F_bias) cannot reverse */
+        for (k = 0; k < NU; ++k) u[k] = fmin(fmax(u[k], -m->bias[k]), m->bias[k]);
     if (m->force_model) {
         int closed = 0;
         double ratio = 0.0;
