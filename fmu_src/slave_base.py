@@ -27,7 +27,13 @@ from maglev_core import SampleClock
 from maglev_core.plant import GapClosed, NonFiniteState
 from maglev_core.parameters import build_controller, build_plant, num
 
+
 __all__ = ["controller_class", "plant_class", "hold_module_globals", "TableSlave", "DEFAULT_EXPERIMENT", "AUTHOR", "VERSION"]
+
+
+class InvalidInput(ValueError):
+    """An input that initialization cannot take (a non-finite measurement noise)."""
+
 
 AUTHOR = "multiscale-fmu project"
 VERSION = "0.1.0"
@@ -134,7 +140,7 @@ class TableSlave(Fmi2Slave):
                 self._initialize(commit=False)   # the initial unknowns from the current parameters
             except Exception as exc:  # an escaping exception would be fmi2Fatal
                 self.refuse(f"fmi2GetReal: the initial outputs and calculated parameters cannot be "
-                            f"computed from the current parameters: {exc}")
+                            f"computed from the current parameters and inputs: {exc}")
                 return [0.0] * len(vrs)
         values = self.values
         return [values[vr] for vr in vrs]
@@ -321,6 +327,9 @@ class TableSlave(Fmi2Slave):
         try:
             self._initialize()
             self.initialized = True
+        except InvalidInput as exc:
+            self.fail(f"invalid input: {exc}")
+            self.initialized = False
         except (ValueError, ArithmeticError) as exc:   # the checks' refusals (DesignError ...)
             self.fail(f"invalid parameter: {exc}")
             self.initialized = False
@@ -396,12 +405,17 @@ class ControllerSlave(TableSlave):
         if law is None:
             raise RuntimeError("fmi2DoStep before initialization ended")
         w = self._inputs(self._in, self.INTERFACE.variables)
+        clock = (self.clock.j, self.clock.t_next)
         samples = self.clock.due(t, h)
         if samples:
+            snap = law.snapshot()
             for _ in range(samples):
                 law.sample(w)
             for vr, value in zip(self._out, law.u):
                 if not math.isfinite(value):
+                    # refused, and nothing of the step kept: the state is the one before it
+                    law.restore(snap)
+                    self.clock.j, self.clock.t_next = clock
                     raise ValueError(f"the command {self.INTERFACE.variables[vr].name} is not "
                                      f"finite ({num(value)}): the inputs are too large for this design")
             self._outputs()
@@ -422,6 +436,11 @@ class PlantSlave(TableSlave):
 
     def _initialize(self, commit=True):
         plant = build_plant(self.INTERFACE, self.values)
+        names = self.INTERFACE.variables
+        for vr in self._n:                # y = x + n from the first output on
+            if not math.isfinite(self.values[vr]):
+                raise InvalidInput(f"{names[vr].name}: the measurement noise must be finite, got "
+                                   f"{num(self.values[vr])}")
         self._outputs(plant)
         if commit:
             self.plant = plant

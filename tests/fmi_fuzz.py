@@ -965,13 +965,26 @@ class Judge:
         v = self.fmu.by_key.get(key)
         return v is not None and v.causality in ("output", "calculatedParameter")
 
+    def _bad_noise(self):
+        """A plant's measurement-noise inputs that are not finite: y = x + n cannot be formed,
+        so initialization (and the initial outputs) are refused."""
+        if self.fmu.kind != "plant":
+            return []
+        bad = []
+        for v in self.fmu.variables:
+            if v.causality == "input" and (v.name in ("n_pos", "n_vel") or v.name.startswith("n[")):
+                value = self.values.get((v.type, v.vr))
+                if value is not None and not finite(value):
+                    bad.append(v.name)
+        return bad
+
     def _x_ExitInitializationMode(self, call):
         verdicts = []
         for v in self.fmu.variables:
             if v.causality == "parameter":
                 ok = validity(self.fmu, v, self.values.get((v.type, v.vr)))
                 verdicts.append((ok, v))
-        bad = [v.name for ok, v in verdicts if ok is False]
+        bad = [v.name for ok, v in verdicts if ok is False] + self._bad_noise()
 
         def go(res):
             m = self.m
@@ -983,7 +996,7 @@ class Judge:
                 m.x = [self.value_of("x0_pos"), self.value_of("x0_vel")]
             self._invalidate(self._computed)
         if bad:
-            return self._err("refusal", f"invalid parameter(s) {', '.join(bad)}")
+            return self._err("refusal", f"invalid parameter(s) or input(s) {', '.join(bad)}")
         unknown = [v.name for ok, v in verdicts if ok is None]
         if unknown:
             return Expect((OK, ERROR), "either", f"validity unknown: {', '.join(unknown)}",
@@ -1016,9 +1029,9 @@ class Judge:
             # initial unknowns: computed from the current parameters, refused if one is invalid
             verdicts = [(validity(self.fmu, v, self.values.get((v.type, v.vr))), v)
                         for v in self.fmu.variables if v.causality == "parameter"]
-            wrong = [v.name for ok, v in verdicts if ok is False]
+            wrong = [v.name for ok, v in verdicts if ok is False] + self._bad_noise()
             if wrong:
-                return self._err("refusal", f"invalid parameter(s) {', '.join(wrong)}")
+                return self._err("refusal", f"invalid parameter(s) or input(s) {', '.join(wrong)}")
             if any(ok is None for ok, _ in verdicts):
                 return Expect((OK, ERROR), "either", "validity unknown",
                               on={OK: lambda res: None, ERROR: self._to_error})

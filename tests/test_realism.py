@@ -262,3 +262,55 @@ def test_at_stop_is_recorded_by_every_loop_and_counted_in_the_metrics(fmu_dir, f
     assert fast.columns == slow.columns
     for c in fast.columns:
         assert np.array_equal(fast[c], slow[c]), c
+
+
+@pytest.mark.parametrize("name", ["MultiscaleController", "MultiscaleControllerNative"])
+def test_a_refused_step_keeps_nothing_of_it(fmu_dir, name):
+    """An input so large that the command overflows: fmi2DoStep returns fmi2Error naming the
+    command, and the state is the one before the step (found by the fuzz run: the Python
+    flavour kept u = -inf, and its saved state could then not be restored)."""
+    from harness.fmu import Fmu, FmuError
+
+    f = Fmu(fmu_dir / f"{name}.fmu", "c")
+    try:
+        f.initialize(0.0, {"mode": 2})
+        f.set("r", 1e-3)
+        f.set("y_pos", 1e-4)
+        for k in range(10):
+            f.do_step(k * TS, TS)
+        outs = ("u", "xm_pos", "xm_vel", "xi")
+        before = f.get(outs)
+        f.set("y_vel", 1e308)
+        state = f.get_state()                       # the state before the step, its input set
+        with pytest.raises(FmuError, match="the command u is not finite"):
+            f.do_step(10 * TS, TS)
+        assert f.get(outs) == before
+        after = f.get_state()                       # allowed in the error state
+        f.set_state(after)                          # and restorable (it was not: u = -inf)
+        a, b = f.serialize_state(state), f.serialize_state(after)
+        if name == "MultiscaleController":          # the model's part (JSON) is the one before
+            import json
+            part = lambda raw: json.loads(raw[raw.index(b"{"):])["internal"]  # noqa: E731
+            assert part(a) == part(b)
+        # the saved states differ only by the state machine's state and the failure's text
+        assert b.count(b"the command u is not finite") == 1 and a.count(b"not finite") == 0
+        f.free_state(state)
+        f.free_state(after)
+    finally:
+        f.close()
+
+
+@pytest.mark.parametrize("name", ["MaglevPlant", "MaglevPlantNative"])
+def test_a_noise_input_that_is_not_finite_is_refused_at_initialization(fmu_dir, name):
+    """y = x + n is an output from initialization on: a NaN noise input set then is refused
+    when initialization ends (and by the initial-unknowns preview), naming the input; found
+    by the fuzz run (fmi2OK with y_vel = NaN)."""
+    from harness.fmu import Fmu, FmuError
+
+    f = Fmu(fmu_dir / f"{name}.fmu", "p")
+    try:
+        with pytest.raises(FmuError, match="invalid input: n_vel: the measurement noise must be "
+                                           "finite, got nan"):
+            f.initialize(0.0, {"n_vel": float("nan")})
+    finally:
+        f.close()

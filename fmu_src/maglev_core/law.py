@@ -259,8 +259,18 @@ class SampledLaw:
                     break
         return sat, s_next
 
-    #: Attributes that make up the stepper's state (see :meth:`get_state`).
+    #: Attributes that make up the stepper's state (see :meth:`get_state`). A sample rebinds
+    #: them (never changes a list in place), so :meth:`snapshot` can hold references.
     STATE = ("s", "u", "r_gov")
+
+    def snapshot(self):
+        """A cheap copy of the state (references: a sample rebinds, never mutates, them)."""
+        return tuple(getattr(self, k) for k in self.STATE)
+
+    def restore(self, snap):
+        """Back to a :meth:`snapshot`."""
+        for k, v in zip(self.STATE, snap):
+            setattr(self, k, v)
 
     def reset(self):
         """Back to ``x_m = xm0``, ``xi = 0``, ``u = 0`` (no command before the first sample),
@@ -428,7 +438,7 @@ class GainSwitchingLaw(_SwitchingLaw):
             xi = [float(force[0]) / float(new[0, 0])]
         else:
             xi = np.linalg.lstsq(new, force, rcond=None)[0].tolist()
-        self.s[self.n:] = xi
+        self.s = self.s[:self.n] + list(xi)      # a new list: snapshots hold the old one
 
     def sample(self, w):
         self._track_setpoint(w)
@@ -474,7 +484,7 @@ class IntegralResetLaw(_SwitchingLaw):
 
     def sample(self, w):
         if self._track_setpoint(w):
-            self.s[self.n:] = [0.0] * self.p
+            self.s = self.s[:self.n] + [0.0] * self.p
             self.frozen = True
         if self.frozen:
             y, r = w[self.p:], w[:self.p]

@@ -529,18 +529,41 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
                  ceil((end - m->t_sample) / m->Ts), m->Ts, MAX_SAMPLES);
         return 0;
     }
-    while (m->t_sample < end) {                        /* the samples in [t, t + h) */
-        sample(m, w);
-        m->j++;
-        m->t_sample = m->t0 + (double)m->j * m->Ts;
-    }
-    for (k = 0; k < NU; ++k)
-        if (!isfinite(m->u[k])) {
-            char x[40];
-            snprintf(why, len, "fmi2DoStep: the command %s is not finite (%s): the inputs are too "
-                     "large for this design", VARS[SRC_u.vr[k]].name, number(m->u[k], x, sizeof x));
-            return 0;
+    if (m->t_sample < end) {
+        /* what a sample changes, kept to restore on a refusal (slave_base.py: law.snapshot) */
+        double s0[NS], u0[NU], rg0[NP], rp0[NP], step_size = m->step_size, lam = m->lam,
+               t_sample = m->t_sample;
+        long long since = m->since, j = m->j;
+        int frozen = m->frozen;
+        memcpy(s0, m->s, sizeof s0);
+        memcpy(u0, m->u, sizeof u0);
+        memcpy(rg0, m->r_gov, sizeof rg0);
+        memcpy(rp0, m->r_prev, sizeof rp0);
+        while (m->t_sample < end) {                    /* the samples in [t, t + h) */
+            sample(m, w);
+            m->j++;
+            m->t_sample = m->t0 + (double)m->j * m->Ts;
         }
+        for (k = 0; k < NU; ++k)
+            if (!isfinite(m->u[k])) {
+                char x[40];
+                snprintf(why, len, "fmi2DoStep: the command %s is not finite (%s): the inputs are "
+                         "too large for this design", VARS[SRC_u.vr[k]].name,
+                         number(m->u[k], x, sizeof x));
+                /* refused, and nothing of the step kept: the state is the one before it */
+                memcpy(m->s, s0, sizeof s0);
+                memcpy(m->u, u0, sizeof u0);
+                memcpy(m->r_gov, rg0, sizeof rg0);
+                memcpy(m->r_prev, rp0, sizeof rp0);
+                m->step_size = step_size;
+                m->lam = lam;
+                m->t_sample = t_sample;
+                m->since = since;
+                m->j = j;
+                m->frozen = frozen;
+                return 0;
+            }
+    }
     outputs(s);
     return 1;
 }

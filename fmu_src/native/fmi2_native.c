@@ -317,7 +317,7 @@ static int preview(Instance *in, const fmi2ValueReference vr[], size_t n)
     if (!model_exit_initialization(copy, why, sizeof why)) {
         free(copy);
         failf(in, "fmi2GetReal: the initial outputs and calculated parameters cannot be computed "
-              "from the current parameters: %.400s", why);
+              "from the current parameters and inputs: %.400s", why);
         return 0;
     }
     for (v = 0; v < N_VARS; ++v)

@@ -58,7 +58,14 @@ int model_exit_initialization(State *s, char *why, size_t len)
         snprintf(why, len, "invalid parameter: %s", body);
         return 0;
     }
-    (void)x;
+    for (j = 0; j < NX; ++j) {            /* y = x + n from the first output on (slave_base.py) */
+        double n = s->R[VARS[SRC_n.vr[j]].slot];
+        if (!isfinite(n)) {
+            snprintf(why, len, "invalid input: %s: the measurement noise must be finite, got %s",
+                     VARS[SRC_n.vr[j]].name, number(n, x, sizeof x));
+            return 0;
+        }
+    }
     source_values(s, &SRC_A, m->A);
     source_values(s, &SRC_B, m->B);
     source_values(s, &SRC_x0, m->x);
