@@ -90,7 +90,8 @@ class FmuError(RuntimeError):
 
     def __init__(self, instance, function, status, reason):
         label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
-        text = f"{instance}: {function} returned fmi2{label.capitalize()}"
+        text = (f"{instance}: {function} returned NULL" if function == "fmi2Instantiate"
+                else f"{instance}: {function} returned fmi2{label.capitalize()}")
         if reason:
             text += f": {reason}"
         super().__init__(text)

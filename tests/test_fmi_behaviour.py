@@ -187,3 +187,39 @@ def test_a_wrong_value_reference_is_an_error_not_a_crash(fmu_dir, flavour):
     finally:
         c.close()
         p.close()
+
+
+def test_fmus_of_different_builds_do_not_share_a_process(fmu_dir, tmp_path):
+    """One interpreter holds one copy of a module: a second Python FMU whose maglev_core
+    differs from the one already loaded is refused at fmi2Instantiate (NULL, with the file
+    and the way out in the message) instead of running the other build's code; a copy of the
+    same build extracted elsewhere runs."""
+    import shutil
+    import zipfile
+
+    same, other = tmp_path / "same.fmu", tmp_path / "other.fmu"
+    shutil.copy(fmu_dir / "MaglevPlant.fmu", same)
+    with zipfile.ZipFile(fmu_dir / "MaglevPlant.fmu") as src, zipfile.ZipFile(other, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "resources/maglev_core/plant.py":
+                data += b"\\n# another build\\n"
+            dst.writestr(item, data)
+    script = textwrap.dedent(f"""
+        from harness.fmu import Fmu, FmuError
+        first = Fmu({str(fmu_dir / "MaglevPlant.fmu")!r}, "first"); first.initialize(0.0)
+        twin = Fmu({str(same)!r}, "twin"); twin.initialize(0.0); twin.do_step(0.0, 2e-4)
+        try:
+            Fmu({str(other)!r}, "other").initialize(0.0)
+            print("ACCEPTED")
+        except FmuError as exc:
+            print("REFUSED", exc)
+        first.do_step(0.0, 2e-4)
+        print("FIRST STILL RUNS")
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = proc.stdout
+    assert "REFUSED" in out and "ACCEPTED" not in out, out
+    assert "another build of these FMUs" in out and "maglev_core/plant.py differs" in out, out
+    assert "run this one in a process of its own" in out and "FIRST STILL RUNS" in out, out

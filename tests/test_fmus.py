@@ -332,8 +332,10 @@ def test_discrete_design_option_through_the_fmu(fmu_dir):
     assert rel_err(k, np.hstack([KC, KI])[0]) < 1e-9
 
 
-def test_a_different_core_version_in_the_same_process_is_warned_about(fmu_dir, tmp_path):
-    """One interpreter per process: the plant FMU gets the controller FMU's maglev_core."""
+def test_a_different_core_version_in_the_same_process_is_refused(fmu_dir, tmp_path):
+    """One interpreter per process: the plant FMU would get the controller FMU's maglev_core;
+    one that ships another is refused at fmi2Instantiate, naming the file (the first version
+    only warned, and then ran the other build's code)."""
     odd = tmp_path / "MaglevPlant.fmu"
     with zipfile.ZipFile(fmu_dir / "MaglevPlant.fmu") as zin, zipfile.ZipFile(odd, "w") as zout:
         for item in zin.infolist():
@@ -344,12 +346,16 @@ def test_a_different_core_version_in_the_same_process_is_warned_about(fmu_dir, t
     script = textwrap.dedent("""
         import sys
         from harness.fmu import Fmu
+        from harness.fmu import FmuError
         c = Fmu(sys.argv[1], "c"); c.initialize(0.0)
-        p = Fmu(sys.argv[2], "p"); p.initialize(0.0)
-        print([m for s, _, m in p.messages if s == 1])
-        c.close(); p.close()
+        try:
+            Fmu(sys.argv[2], "p").initialize(0.0)
+        except FmuError as exc:
+            print(exc)
+        c.close()
     """)
     proc = subprocess.run([sys.executable, "-c", script, str(fmu_dir / "MultiscaleController.fmu"),
                            str(odd)], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-1000:]
-    assert "this FMU ships 9.9.9 and uses the loaded one" in proc.stdout
+    assert "p: fmi2Instantiate returned NULL: " in proc.stdout
+    assert "this FMU's maglev_core/__init__.py differs from them" in proc.stdout

@@ -58,6 +58,7 @@
  */
 #define _GNU_SOURCE
 #include <ctype.h>
+#include <dirent.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <dlfcn.h>
@@ -65,6 +66,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 #include "fmi2_states.h"
@@ -434,6 +436,86 @@ static void flush_slave_log(Shim *s)
     inner.fmi2GetReal(s->c, vr, 0, none);
 }
 
+/* ---- one interpreter, one copy of each module ----------------------------
+ *
+ * The first Python FMU of ours instantiated in a process imports maglev_core, slave_base and
+ * its model script; every later FMU gets those cached modules, whatever it ships. That is
+ * harmless if its copies are the same, and wrong otherwise (a newer FMU's variables served
+ * by an older core). The first resources folder is recorded in the environment (with the
+ * process id: a child process inherits the environment, not the interpreter), and a later
+ * FMU from another folder is refused unless its same-named modules are equal byte for byte. */
+#define CORE_ENV "MULTISCALE_FMU_PYTHON_CORE"
+
+static int same_file(const char *a, const char *b)
+{
+    FILE *fa = fopen(a, "rb"), *fb;
+    int ca, cb, same = 1;
+    if (!fa) return 1;
+    fb = fopen(b, "rb");
+    if (!fb) { fclose(fa); return 1; }           /* only in one of them: not cached, no clash */
+    do {
+        ca = getc(fa);
+        cb = getc(fb);
+        if (ca != cb) { same = 0; break; }
+    } while (ca != EOF);
+    fclose(fa);
+    fclose(fb);
+    return same;
+}
+
+/* 1 if every *.py of `sub` in folder a equals the same-named file in folder b; else 0 with
+ * the file's name in `which`. */
+static int same_modules(const char *a, const char *b, const char *sub, char *which, size_t len)
+{
+    char da[4200], fa[4400], fb[4400];
+    DIR *dir;
+    struct dirent *e;
+    int same = 1;
+    snprintf(da, sizeof da, "%s%s", a, sub);
+    dir = opendir(da);
+    if (!dir) return 1;
+    while (same && (e = readdir(dir)) != NULL) {
+        size_t n = strlen(e->d_name);
+        if (n < 4 || strcmp(e->d_name + n - 3, ".py") != 0) continue;
+        snprintf(fa, sizeof fa, "%s/%s", da, e->d_name);
+        snprintf(fb, sizeof fb, "%s%s/%s", b, sub, e->d_name);
+        if (!same_file(fa, fb)) {
+            snprintf(which, len, "%s%s%s", sub[0] ? sub + 1 : "", sub[0] ? "/" : "", e->d_name);
+            same = 0;
+        }
+    }
+    closedir(dir);
+    return same;
+}
+
+/* 1 if this FMU may run in this process's interpreter; else 0 with the reason. */
+static int modules_agree(const char *resources, const char *name, char *why, size_t len)
+{
+    const char *first = getenv(CORE_ENV);
+    char mine[64], which[512];
+    const char *path;
+    snprintf(mine, sizeof mine, "%ld:", (long)getpid());
+    if (!first || strncmp(first, mine, strlen(mine)) != 0) {
+        char *value = (char *)malloc(strlen(mine) + strlen(resources) + 1);
+        if (value) {
+            sprintf(value, "%s%s", mine, resources);
+            setenv(CORE_ENV, value, 1);
+            free(value);
+        }
+        return 1;
+    }
+    path = first + strlen(mine);
+    if (strcmp(path, resources) == 0) return 1;
+    if (same_modules(resources, path, "", which, sizeof which) &&
+        same_modules(resources, path, "/maglev_core", which, sizeof which))
+        return 1;
+    snprintf(why, len, "%s: fmi2Instantiate: this process already runs the Python modules of "
+             "another build of these FMUs (from %s), and this FMU's %s differs from them: one "
+             "Python interpreter holds one copy of a module, so FMUs of different builds cannot "
+             "share a process; run this one in a process of its own", name, path, which);
+    return 0;
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
@@ -481,6 +563,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (strchr(resources, '%')) {
         snprintf(why, sizeof why, "%s: resource folder %s contains a '%%', which pythonfmu cannot "
                  "handle: extract the FMU to another folder", name, resources);
+        log_to(functions, name, why);
+        free(resources);
+        return NULL;
+    }
+    if (!modules_agree(resources, name, why, sizeof why)) {
         log_to(functions, name, why);
         free(resources);
         return NULL;
