@@ -119,11 +119,13 @@ class TableSlave(Fmi2Slave):
         """Tell the binary shim where the values are: one log line it keeps to itself.
 
         ``\x02shim-values <address> <count> <kinds>``, a kind letter per value
-        reference. The shim then serves fmi2GetReal of any Real and fmi2SetReal of
-        inputs (and of parameters before initialization ends) from this block,
-        and hands everything else to the slave as before.
+        reference. The shim then serves fmi2GetReal of any Real, fmi2GetBoolean of a
+        Boolean output (``b``, stored as 0.0 or 1.0) and fmi2SetReal of inputs (and of
+        parameters before initialization ends) from this block, and hands everything
+        else to the slave as before.
         """
-        kinds = "".join(self._KINDS[v.causality] if v.type == "Real" else "n"
+        kinds = "".join(self._KINDS[v.causality] if v.type == "Real" else
+                        "b" if v.type == "Boolean" and v.causality == "output" else "n"
                         for v in self.INTERFACE.variables)
         self.log(f"\x02shim-values {ctypes.addressof(self.values)} {len(self.values)} {kinds}",
                  Fmi2Status.ok)
@@ -474,10 +476,15 @@ class PlantSlave(TableSlave):
 
     def _outputs(self, plant):
         values = self.values
-        y = plant.measured([values[vr] for vr in self._n])
-        for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
-            values[vr_x] = xj
-            values[vr_y] = yj
+        if plant.delay or plant.quantized:
+            y = plant.measured([values[vr] for vr in self._n])
+            for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
+                values[vr_x] = xj
+                values[vr_y] = yj
+        else:                                   # measured() without delay or resolution: x + n
+            for vr_x, vr_y, vr_n, xj in zip(self._x, self._y, self._n, plant.x):
+                values[vr_x] = xj
+                values[vr_y] = xj + values[vr_n]
         values[self._at_stop] = 1.0 if plant.at_stop else 0.0
 
     def _step(self, t, h):

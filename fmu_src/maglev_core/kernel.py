@@ -13,7 +13,7 @@ to a compensated sum in Python 3.12).
 
 import math
 
-__all__ = ["matvec"]
+__all__ = ["matvec", "beyond"]
 
 
 def matvec(M):
@@ -34,3 +34,28 @@ def matvec(M):
     f = scope["matvec"]
     f.rows = rows
     return f
+
+
+def beyond(rows, limits):
+    """``f(z) -> bool``: whether any ``|row . z| >= limit`` (rows of finite numbers, limits
+    finite and > 0), compiled once like :func:`matvec`; a zero coefficient's term is left
+    out (adding 0.0 changes no sum's magnitude)."""
+    rows = tuple(tuple(float(c) for c in row) for row in rows)
+    limits = tuple(float(t) for t in limits)
+    if len(rows) != len(limits) or not rows:
+        raise ValueError("beyond: one limit per row, at least one row")
+    m = len(rows[0])
+    if any(len(row) != m for row in rows) or m == 0:
+        raise ValueError("beyond: the rows must have one length > 0")
+    if not all(math.isfinite(c) for row in rows for c in row) or not all(
+            math.isfinite(t) and t > 0 for t in limits):
+        raise ValueError("beyond: finite rows and finite limits > 0")
+    names = [f"z{j}" for j in range(m)]
+    tests = []
+    for row, limit in zip(rows, limits):
+        terms = [z if c == 1.0 else f"{c!r} * {z}" for c, z in zip(row, names) if c != 0.0]
+        tests.append(f"abs({' + '.join(terms) or '0.0'}) >= {limit!r}")
+    source = f"def beyond(z):\n    {', '.join(names)}, = z\n    return {' or '.join(tests)}\n"
+    scope = {}
+    exec(compile(source, "<beyond>", "exec"), scope)       # noqa: S102 (numbers only)
+    return scope["beyond"]

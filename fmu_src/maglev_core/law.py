@@ -48,7 +48,7 @@ whose matrices are written out from the equations above in
 """
 
 import math
-from operator import mul
+from operator import attrgetter, mul
 
 import numpy as np
 
@@ -187,6 +187,7 @@ class SampledLaw:
             self._H, self._G, self._limits = H[keep], G[keep], limits[keep]
         self._ki = tuple(tuple(row) for row in np.asarray(design.K_I, dtype=float).tolist())
         self._cp0 = tuple(tuple(row) for row in as_matrix("C'", Cp).tolist())
+        self._snapshot = attrgetter(*self.STATE)      # this class's STATE, as one tuple
         self.reset()
 
     def _govern(self, w):
@@ -265,7 +266,7 @@ class SampledLaw:
 
     def snapshot(self):
         """A cheap copy of the state (references: a sample rebinds, never mutates, them)."""
-        return tuple(getattr(self, k) for k in self.STATE)
+        return self._snapshot(self)
 
     def restore(self, snap):
         """Back to a :meth:`snapshot`."""
@@ -344,10 +345,12 @@ class SampledLaw:
 
         Updates the state to ``s[k+1]`` and returns ``u[k]`` (a list of r floats).
         """
+        if not self.limited:                      # the paper's law: M [s; w], nothing else
+            out = self._matvec(self.s + w)
+            self.u, self.s = out[:self.r], out[self.r:]
+            return self.u
         z, z_m, out = self._linear(w)
-        u, s_next = out[:self.r], out[self.r:]
-        if self.limited:
-            u, s_next = self._limit(z_m, u, s_next, self._ki)
+        u, s_next = self._limit(z_m, out[:self.r], out[self.r:], self._ki)
         self.u, self.s = u, s_next
         return self.u
 

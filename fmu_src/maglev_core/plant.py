@@ -11,12 +11,13 @@ and an electromagnetic force law whose linearization is exactly ``(A, B)``.
 """
 
 import math
+from operator import mul
 
 import numpy as np
 from scipy.linalg import expm
 
 from .errors import DesignError, DimensionError
-from .kernel import matvec
+from .kernel import beyond, matvec
 
 __all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
            "em_force", "RK4_STEP"]
@@ -197,7 +198,12 @@ class PlantStepper:
         self.limited = any(math.isfinite(v) for v in self.u_max)
         travel = [] if travel is None else [float(v) for v in travel]
         P = np.zeros((len(travel), n)) if P is None else np.asarray(P, dtype=float)
-        self._stops = [(i, t, P[i]) for i, t in enumerate(travel) if math.isfinite(t)]
+        # (index, travel, row of P, the row as a tuple: the check of every step in plain floats)
+        self._stops = [(i, t, P[i], tuple(float(v) for v in P[i]))
+                       for i, t in enumerate(travel) if math.isfinite(t)]
+        # the check of every step, compiled: is any stopped output at or beyond its stop?
+        self._beyond = beyond([row for _, _, _, row in self._stops],
+                              [t for _, t, _, _ in self._stops]) if self._stops else None
         self._rate = (P @ self.A) if len(travel) else P          # d/dt P x = P A x (+ P B f)
         self.res = [0.0] * n if res is None else [float(v) for v in res]
         self.quantized = any(q > 0 for q in self.res)
@@ -285,7 +291,7 @@ class PlantStepper:
         if not all(map(math.isfinite, x)):
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
-        at_stop = self._stop(x) if self._stops else False
+        at_stop = self._beyond is not None and self._beyond(x) and self._stop(x)
         if self.delay:
             self.history = self.history[1:] + [self.x]
         self.x, self.at_stop = x, at_stop
@@ -326,8 +332,8 @@ class PlantStepper:
     def _stop(self, x):
         """Project ``x`` (in place) onto the stops it is beyond; True if it was beyond one."""
         rows, target = [], []
-        for i, travel, p in self._stops:
-            pos = float(p @ np.asarray(x))
+        for i, travel, p, row in self._stops:
+            pos = sum(map(mul, row, x))
             if abs(pos) >= travel:
                 rows += [p, self._rate[i]]
                 target += [math.copysign(travel, pos), 0.0]

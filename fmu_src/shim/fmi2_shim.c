@@ -49,7 +49,7 @@
  *     FMU state carries the machine state: the shim wraps pythonfmu's state
  *     object, and its serialized form has a header of its own.
  *  8. Speed. The slave announces its block of values (one log line the shim
- *     keeps): fmi2GetReal and fmi2SetReal of inputs are then served from it
+ *     keeps): fmi2GetReal, fmi2GetBoolean of outputs and fmi2SetReal of inputs are then served from it
  *     with no call into Python. A host thread that is not Python's keeps one
  *     Python thread state (pin_thread) instead of one made and destroyed by
  *     pythonfmu in every call.
@@ -251,7 +251,8 @@ typedef struct {
     char failure[600];                /* the latest error message: why it is in the error state */
     double *values;                   /* the slave's block of values (its announcement), or NULL */
     size_t n_values;
-    char *kinds;                      /* per value reference: i, p, o, c (Reals) or n */
+    char *kinds;                      /* per value reference: i, p, o, c (Reals), b (a Boolean
+                                         output, stored as 0.0 / 1.0) or n */
     char guid[64];                    /* this FMU's GUID: a serialized state is tied to it */
 } Shim;
 
@@ -268,7 +269,7 @@ static void take_values(Shim *s, const char *message)
         !address || n == 0 || n > 1000000)
         return;
     kinds = message + strlen(VALUES_ANNOUNCEMENT) + used;
-    if (strlen(kinds) != n || strspn(kinds, "ipocn") != n) return;
+    if (strlen(kinds) != n || strspn(kinds, "ipocbn") != n) return;
     free(s->kinds);
     s->kinds = strdup(kinds);
     s->values = s->kinds ? (double *)(uintptr_t)address : NULL;
@@ -691,7 +692,7 @@ static int all_in_block(const Shim *s, const fmi2ValueReference vr[], size_t n, 
         char kind;
         if (vr[k] >= s->n_values) return 0;
         kind = s->kinds[vr[k]];
-        if (kind == 'n') return 0;
+        if (kind == 'n' || kind == 'b') return 0;
         if ((kind == 'o' || kind == 'c') && s->machine == ST_INIT_MODE)
             return 0;                 /* the slave computes them from the current parameters */
         if (writing && !(kind == 'i' || (kind == 'p' && (s->machine & (ST_INSTANTIATED | ST_INIT_MODE)))))
@@ -714,7 +715,18 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[])
 { BEGIN(fmi2GetInteger); NULL_ARRAYS(fmi2GetInteger, n, vr, v); return settle(S(c), inner.fmi2GetInteger(S(c)->c, vr, n, v)); }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[])
-{ BEGIN(fmi2GetBoolean); NULL_ARRAYS(fmi2GetBoolean, n, vr, v); return settle(S(c), inner.fmi2GetBoolean(S(c)->c, vr, n, v)); }
+{
+    size_t k;
+    BEGIN(fmi2GetBoolean);
+    NULL_ARRAYS(fmi2GetBoolean, n, vr, v);
+    for (k = 0; S(c)->values && k < n; ++k)      /* Boolean outputs: served from the block */
+        if (vr[k] >= S(c)->n_values || S(c)->kinds[vr[k]] != 'b') break;
+    if (S(c)->values && k == n) {
+        for (k = 0; k < n; ++k) v[k] = S(c)->values[vr[k]] != 0.0 ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    return settle(S(c), inner.fmi2GetBoolean(S(c)->c, vr, n, v));
+}
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[])
 { BEGIN(fmi2GetString); NULL_ARRAYS(fmi2GetString, n, vr, v); return settle(S(c), inner.fmi2GetString(S(c)->c, vr, n, v)); }
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
