@@ -120,16 +120,22 @@ def test_the_paper_claims_hold_on_the_shipped_specs(spec_dir, tmp_path, pair, fl
 def test_both_flavours_equal_on_the_spec_pairs(spec_dir, pair, mode):
     kw = dict(mode=mode, pair=pair, duration=0.25, loads=[(0.1, 0.2)], setpoints=[(0.15, 0.5e-3)],
               noise={1: 1e-9, 3: 1e-9})
+    flavours_agree(spec_dir, kw)
+
+
+def flavours_agree(spec_dir, kw, tol=1e-9):
+    """Both flavours' run of ``Scenario(**kw)``, equal to ``tol`` of each vector's peak (x[4]
+    of the six-axis stage stays ~1e-7: the scale is the largest signal of the same vector);
+    returns the Python flavour's run."""
     py = simulate(Scenario(flavour="python", **kw), spec_dir)
     nat = simulate(Scenario(flavour="native", **kw), spec_dir)
-    # scale: the largest signal of the same vector (x[4] of the six-axis stage stays ~1e-7)
     group = lambda col: col.split("[")[0]  # noqa: E731
     peak = {}
     for col in py.columns:
         peak[group(col)] = max(peak.get(group(col), 0.0), np.max(np.abs(py[col])))
     for col in py.columns:
-        scale = max(peak[group(col)], 1e-9)
-        assert np.max(np.abs(nat[col] - py[col])) <= 1e-9 * scale, col
+        assert np.max(np.abs(nat[col] - py[col])) <= tol * max(peak[group(col)], 1e-9), (kw["mode"], col)
+    return py
 
 
 def test_the_six_axis_native_gains_equal_python_control(spec_dir):
@@ -179,14 +185,7 @@ def test_the_six_axis_pair_under_saturation_and_the_nonlinear_force(spec_dir, pl
     for mode in ("multiscale", "conventional"):
         kw = dict(mode=mode, pair="SixAxis", amplitude=2e-3, duration=0.25, loads=[(0.15, 0.2)],
                   controller=dict(lim), plant=dict(lim, **plant))
-        py = simulate(Scenario(flavour="python", **kw), spec_dir)
-        nat = simulate(Scenario(flavour="native", **kw), spec_dir)
-        group = lambda col: col.split("[")[0]  # noqa: E731
-        peak = {}
-        for col in py.columns:
-            peak[group(col)] = max(peak.get(group(col), 0.0), np.max(np.abs(py[col])))
-        for col in py.columns:
-            assert np.max(np.abs(nat[col] - py[col])) <= 1e-9 * max(peak[group(col)], 1e-9), (mode, col)
+        py = flavours_agree(spec_dir, kw)
         u = np.column_stack([py[c] for c in py.columns if c.startswith("controller.u[")])
         assert np.max(np.abs(u)) == 3.0                    # it saturates, and not beyond
         runs[mode] = py

@@ -1,7 +1,6 @@
 """The sweep on Dask: a run equals a ``step`` run bit for bit, reruns skip what is done, a failing
 run is recorded, and 1 or 2 workers give the same rows."""
 
-import csv
 import json
 
 import numpy as np
