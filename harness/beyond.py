@@ -31,7 +31,7 @@ from .paper import (HOLD, LOAD, NOISE_SIGMA, REMEDIES, RUNS, STEP, experiment, r
 from .plots import eng, plt, wrap_title
 from .report import fmt_ms
 
-__all__ = ["U_MAX", "TRAVEL", "TOLD_TRAVEL", "SAT_STEPS", "NL_STEPS", "NL_U_MAX", "NL_MEASURES", "BREAK_TOLERANCE", "SENSING"]
+__all__ = ["U_MAX", "U_TIGHT", "TRAVEL", "TOLD_TRAVEL", "SAT_STEPS", "NL_STEPS", "NL_U_MAX", "NL_MEASURES", "BREAK_TOLERANCE", "SENSING"]
 
 #: The actuator limit of the saturation experiments (N): holding at the travel limit
 #: (2.5 mm) takes 4.29 N, so 6 N leaves 40 % of it for control; the unlimited law asks
@@ -40,6 +40,8 @@ U_MAX = 6.0
 #: The stage's hard stops (the plant's default travel, m).
 TRAVEL = 2.5e-3
 SAT_STEPS = {"1mm": 1e-3, "2mm": 2e-3, "travel": TRAVEL}
+#: A tighter limit: holding the stage beyond u_max b2 / a21 (2.33 mm at 4 N) is impossible.
+U_TIGHT = 4.0
 #: The controller's ``travel`` in the run that tells the governor the stops: 2 % inside them.
 TOLD_TRAVEL = 0.98 * TRAVEL
 SAT_DURATION = 0.5
@@ -122,6 +124,40 @@ def _saturation(ctx):
         "(dashed), noise-free; left: anti-windup (conditional integration), right: none", 120),
         fontsize=10)
     ctx.save(fig, "saturation", {"time_s": t, **cols}, rect=(0, 0, 1, 0.96))
+    out["tight"] = _recoverable(ctx)
+    return out
+
+
+def _recoverable(ctx):
+    """The 2-mm step with the actuator limited to U_TIGHT in plant and controller: the
+    unstable stage can be held only where the limit overcomes its negative stiffness."""
+    a21, b2 = float(MAGLEV_SPEC.A[1, 0]), float(MAGLEV_SPEC.B[1, 0])
+    out = {"u_max_N": U_TIGHT, "hold_limit_m": U_TIGHT * b2 / a21, "runs": {}}
+    fig, ax = plt.subplots(figsize=(8.5, 4.6))
+    cols = {}
+    for label in ("lq_1e12", "multiscale"):
+        res = sim(ctx, label, amplitude=2e-3, duration=SAT_DURATION,
+                  **_merge(_limited(1), {"plant": {"u_max": U_TIGHT}, "controller": {"u_max": U_TIGHT}}))
+        m = _saturation_metrics(res, 2e-3)
+        m["final_m"] = float(res["loop.y"][-1])
+        out["runs"][label] = m
+        cols[f"{label}.x_pos_m"], cols[f"{label}.u_N"] = res["loop.y"], res["loop.u"]
+        ax.plot(res["time"] * 1e3, res["loop.y"] * 1e3, lw=1.3, **RUNS[label].style,
+                label=f"{RUNS[label].legend}: ends at {m['final_m'] * 1e3:.3f} mm")
+    ax.axhline(TRAVEL * 1e3, color="k", lw=0.8, ls="--", label="hard stop")
+    ax.axhline(out["hold_limit_m"] * 1e3, color="tab:red", lw=0.8, ls=":",
+               label=f"u_max b2 / a21 = {out['hold_limit_m'] * 1e3:.2f} mm: beyond it {U_TIGHT:g} N "
+                     "cannot hold the stage")
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("position (mm)")
+    ax.set_xlim(0, 300)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_title(wrap_title(f"Beyond the paper: 2-mm step with the actuator limited to +-{U_TIGHT:g} N "
+                            "(plant and controller, anti-windup on), noise-free: where the limit "
+                            "cannot overcome the negative stiffness, an overshoot is for good", 95),
+                 fontsize=9)
+    ctx.save(fig, "saturation_tight", {"time_s": res["time"], **cols})
     return out
 
 
@@ -172,6 +208,20 @@ def _saturation_multiscale(r):
             if ok else "NOT feasible at every step")
 
 
+def _saturation_recoverable(r):
+    t = r["tight"]
+    lq, ms = t["runs"]["lq_1e12"], t["runs"]["multiscale"]
+    stuck = lq["final_m"] >= TRAVEL * (1 - 1e-9)
+    ok = stuck and abs(ms["final_m"] - 2e-3) < 1e-6 and ms["peak_m"] < t["hold_limit_m"]
+    return (f"u_max = {t['u_max_N']:g} N: the stage can be held only within {t['hold_limit_m'] * 1e3:.2f} mm "
+            f"(u_max b2 / a21); conventional PI overshoots to the stop and ends there "
+            f"({lq['final_m'] * 1e3:.3f} mm, at the stop {lq['time_at_stop_s'] * 1e3:.0f} ms of "
+            f"{SAT_DURATION * 1e3:.0f}, anti-windup on); multiscale peaks at {ms['peak_m'] * 1e3:.3f} mm and "
+            f"settles at 2 mm in {fmt_ms(ms['settling_time_s'])}",
+            "an overshoot past the holdable region is unrecoverable for the unstable stage: "
+            "the governed reference model never leaves it" if ok else "not as expected")
+
+
 def _saturation_remedies(r):
     parts = []
     for label in ("switching", "reset"):
@@ -188,7 +238,8 @@ def _saturation_remedies(r):
 experiment(
     name="saturation", beyond=True,
     title=f"Large steps with the actuator limited to +-{U_MAX:g} N and hard stops at +-{TRAVEL * 1e3:g} mm",
-    run=_saturation, figures=(("saturation", "Beyond the paper: saturation, anti-windup, stops"),),
+    run=_saturation, figures=(("saturation", "Beyond the paper: saturation, anti-windup, stops"),
+                              ("saturation_tight", "Beyond the paper: the holdable region at 4 N")),
     claims=(
         Claim("beyond", f"saturated conventional PI (u_max = {U_MAX:g} N): anti-windup against none",
               "not in the paper", _saturation_windup),
@@ -196,6 +247,8 @@ experiment(
               "plant can follow?", "not in the paper", _saturation_multiscale),
         Claim("beyond", "saturated gain switching (mode 2) and integral reset (mode 3)",
               "not in the paper", _saturation_remedies),
+        Claim("beyond", f"a tighter limit ({U_TIGHT:g} N) on the unstable stage: what an overshoot costs",
+              "not in the paper", _saturation_recoverable),
     ))
 
 

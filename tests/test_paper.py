@@ -34,7 +34,7 @@ def paper(fmu_dir, tmp_path_factory):
 
 FIGURES = ("fig2", "fig3", "fig4", "fig5", "fig6", "load", "noise", "alternatives_step",
            "alternatives_load", "alternatives_load_after_step", "robustness", "monte_carlo",
-           "saturation", "nonlinear", "sensing")
+           "saturation", "saturation_tight", "nonlinear", "sensing")
 
 
 def test_every_figure_has_its_png_and_csv_and_the_report_embeds_them(paper):
@@ -73,13 +73,13 @@ def test_the_report_rows_are_the_experiments_claims(paper):
             judged = c.judge(s[name])
             if judged is not None:
                 expected.append((c.where, c.claim, c.paper, *judged))
-    assert rows == expected and len(rows) == 24
+    assert rows == expected and len(rows) == 25
     report = (out / "report.md").read_text()
     for row in rows:
         assert "| " + " | ".join(str(c).replace("|", "/") for c in row) + " |" in report
     # the questions beyond the paper stand apart, after the reproduction's table
     head, beyond = report.split("# Beyond the paper", 1)
-    assert sum(r[0] == "beyond" for r in rows) == 6
+    assert sum(r[0] == "beyond" for r in rows) == 7
     for row in rows:
         line = "| " + " | ".join(str(c).replace("|", "/") for c in row) + " |"
         assert line in (beyond if row[0] == "beyond" else head)
@@ -315,6 +315,13 @@ def test_saturation_anti_windup_and_the_governor(paper):
     told = st["travel"]["multiscale_told_travel"]
     assert told["time_at_stop_s"] == 0 and told["xi_peak_m_s"] < 1e-15
     assert told["peak_m"] == pytest.approx(TOLD_TRAVEL, rel=1e-9)
+    # 4 N cannot hold the stage beyond u_max b2 / a21: conventional PI overshoots there and
+    # stays on the stop for good; the governed model never leaves the holdable region
+    tight = s["saturation"]["tight"]
+    assert tight["hold_limit_m"] == pytest.approx(4.0 * 3.19 / 5477.53, rel=1e-12)
+    lq, ms = tight["runs"]["lq_1e12"], tight["runs"]["multiscale"]
+    assert lq["final_m"] >= TRAVEL * (1 - 1e-12) and lq["time_at_stop_s"] > 0.4
+    assert ms["peak_m"] < tight["hold_limit_m"] and abs(ms["final_m"] - 2e-3) < 1e-9
 
 
 def test_nonlinear_consistency_breaks_by_the_range_first_then_by_the_force_law(paper):
