@@ -156,3 +156,19 @@ def test_version(capsys):
     with pytest.raises(SystemExit) as info:
         main(["--version"])
     assert info.value.code == 0 and capsys.readouterr().out.strip() == "multiscale-fmu 0.1.0"
+
+
+def test_step_notes_a_plant_limit_the_controller_is_not_told(fmu_dir, tmp_path, capsys):
+    """A plant that limits the force (u_max, or force_model 1's F_bias) below the controller's
+    u_max gets one note line naming both and the --param that fixes it; none when they agree."""
+    base = ["--fmus", fmu_dir, "--flavour", "native", "step", "--mode", "multiscale",
+            "--amplitude", "1e-3", "--duration", "0.02"]
+    status, _, err = run(capsys, base + ["--param", "plant.u_max=6", "--out", tmp_path / "a"])
+    assert status == 0
+    assert ("note: plant.u_max limits the force to +-6 but controller.u_max is inf: the controller "
+            "does not know the limit (set --param controller.u_max=6)") in err
+    status, _, err = run(capsys, base + ["--param", "plant.force_model=1", "--out", tmp_path / "b"])
+    assert status == 0 and "plant.F_bias (force_model 1: the pair's range) limits the force to +-8.58547" in err
+    status, _, err = run(capsys, base + ["--param", "plant.u_max=6", "--param", "controller.u_max=6",
+                                         "--out", tmp_path / "c"])
+    assert status == 0 and "note:" not in err
