@@ -1,5 +1,7 @@
 """The control core (FMI-free) against python-control and exact properties."""
 
+import math
+
 import control as ct
 import numpy as np
 import pytest
@@ -316,3 +318,64 @@ def test_beyond_is_the_stop_check_of_the_left_to_right_sums():
     for rows, limits in (([[1.0]], [0.0]), ([[1.0]], [float("inf")]), ([[1.0], [2.0]], [1.0]), ([], [])):
         with pytest.raises(ValueError, match="beyond"):
             beyond(rows, limits)
+
+
+def test_the_compiled_rk4_is_the_readable_one_bit_for_bit():
+    """force_model 1's integrator is generated straight-line code; it must be the RK4 written
+    with em_force and left-to-right sums, bit for bit, for one and several substeps, SISO
+    and MIMO, and raise GapClosed where that one does."""
+    from maglev_core.plant import GapClosed, PlantStepper, em_force
+
+    def reference(A, B, G, gap, bias, x, u, d, dt, m):
+        F_rows = np.hstack([A, B]).tolist()
+
+        def dot(row, z):
+            acc = None
+            for c, v in zip(row, z):
+                acc = c * v if acc is None else acc + c * v
+            return acc
+
+        def deriv(s):
+            F = []
+            for k in range(B.shape[1]):
+                g = dot(G[k], s)
+                if not abs(g) < gap[k]:
+                    raise GapClosed(k, g / gap[k])
+                F.append(em_force(g, u[k], gap[k], bias[k]) + d[k])
+            return [dot(row, s + F) for row in F_rows]
+
+        for _ in range(m):
+            k1 = deriv(x)
+            k2 = deriv([a + 0.5 * dt * b for a, b in zip(x, k1)])
+            k3 = deriv([a + 0.5 * dt * b for a, b in zip(x, k2)])
+            k4 = deriv([a + dt * b for a, b in zip(x, k3)])
+            x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
+        return x
+
+    rng = np.random.default_rng(12)
+    A = np.array([[-5.69, 1.0], [5477.53, 0.0]])
+    cases = [(A, np.array([[0.0], [3.19]]), np.array([[1.0, 0.0]]), [5e-3], [8.585470219435736])]
+    A2 = np.kron(np.eye(2), A)
+    B2 = np.array([[0.0, 0.0], [3.19, 1.0], [0.0, 0.0], [-1.0, 3.19]])
+    cases.append((A2, B2, np.array([[1.0, 0.0, 0.3, 0.0], [-0.2, 0.0, 1.0, 0.0]]), [5e-3, 4e-3], [8.6, 5.0]))
+    for A_, B_, G, gap, bias in cases:
+        n, r = B_.shape
+        plant = PlantStepper(A_, B_, np.zeros(n), force_model=1, gap=gap, F_bias=bias, G=G)
+        for h in (2e-4, 3e-3):                                   # 1 and several substeps
+            m = max(1, math.ceil(h * plant._rho / 0.01))
+            for _ in range(20):
+                x = (rng.standard_normal(n) * 1e-3).tolist()
+                u = (rng.standard_normal(r) * 3).tolist()
+                d = (rng.standard_normal(r) * 0.2).tolist()
+                try:
+                    want = reference(A_, B_, G.tolist(), gap, bias, x, u, d, h / m, m)
+                except GapClosed as exc:
+                    with pytest.raises(GapClosed) as got:
+                        plant._rk4_compiled(x, u, d, h / m, m)
+                    assert (got.value.index, got.value.ratio) == (exc.index, exc.ratio)
+                    continue
+                assert plant._rk4_compiled(x, u, d, h / m, m) == want
+        x = [1.2 * gap[0]] + [0.0] * (n - 1)                  # beyond the first gap
+        with pytest.raises(GapClosed) as got:
+            plant._rk4_compiled(x, [0.0] * r, [0.0] * r, 2e-4, 1)
+        assert got.value.index == 0 and got.value.ratio == pytest.approx(1.2)

@@ -56,6 +56,49 @@ def em_force(g, u, gap, F_bias):
     return u + (u + F_bias * e) * e * (a + 2.0 * e - e * e * e) / (q * q)
 
 
+def _rk4_source(f_rows, g_rows, gap, bias):
+    """Source of ``rk4(x, u, d, dt, m)``: m classical RK4 substeps of ``x' = [A B] [x; F]``
+    with ``F_k = em_force(g_k, u_k, gap_k, bias_k) + d_k``, ``g = G x``, written out for these
+    matrices (``f_rows``: [A B], ``g_rows``: G, as matvec rows), with the arithmetic of
+    :func:`em_force` and of the loops ``k1 .. k4``: per stage the gaps, their check, the
+    forces, then each derivative as the left-to-right sum of its row."""
+    n, r = len(f_rows), len(g_rows)
+    xs, ss = [f"x{j}" for j in range(n)], [f"s{j}" for j in range(n)]
+    lines = ["def rk4(x, u, d, dt, m):", f"    {', '.join(xs)}, = x",
+             f"    {', '.join(f'u{k}' for k in range(r))}, = u",
+             f"    {', '.join(f'd{k}' for k in range(r))}, = d"]
+    for k in range(r):
+        lines.append(f"    a{k} = u{k} / {bias[k]!r}")
+    lines.append("    for _ in range(m):")
+
+    def stage(i, at):
+        out = []
+        for j in range(n):
+            out.append(f"        {ss[j]} = {at[j]}")
+        for k in range(r):
+            g = " + ".join(f"{c!r} * {z}" for c, z in zip(g_rows[k], ss))
+            out += [f"        g{k} = {g}",
+                    f"        if not abs(g{k}) < {gap[k]!r}:",
+                    f"            raise GapClosed({k}, g{k} / {gap[k]!r})",
+                    f"        e{k} = g{k} / {gap[k]!r}",
+                    f"        q{k} = 1.0 - e{k} * e{k}",
+                    f"        F{k} = u{k} + (u{k} + {bias[k]!r} * e{k}) * e{k} * (a{k} + 2.0 * e{k} - e{k} * e{k} * e{k})"
+                    f" / (q{k} * q{k}) + d{k}"]
+        zs = ss + [f"F{k}" for k in range(r)]
+        for j in range(n):
+            out.append(f"        k{i}_{j} = " + " + ".join(f"{c!r} * {z}" for c, z in zip(f_rows[j], zs)))
+        return out
+
+    lines += stage(1, xs)
+    lines += stage(2, [f"x{j} + 0.5 * dt * k1_{j}" for j in range(n)])
+    lines += stage(3, [f"x{j} + 0.5 * dt * k2_{j}" for j in range(n)])
+    lines += stage(4, [f"x{j} + dt * k3_{j}" for j in range(n)])
+    for j in range(n):
+        lines.append(f"        x{j} = x{j} + dt / 6.0 * (k1_{j} + 2.0 * k2_{j} + 2.0 * k3_{j} + k4_{j})")
+    lines.append(f"    return [{', '.join(xs)}]")
+    return "\n".join(lines) + "\n"
+
+
 class NonFiniteState(ArithmeticError):
     """A plant step gave a non-finite state: ``index`` (0-based) and ``value`` of the first."""
 
@@ -215,6 +258,10 @@ class PlantStepper:
             self._f = matvec(np.hstack([self.A, self.B]).tolist())       # x' = [A B] [x; F]
             rho = float(np.max(np.abs(np.linalg.eigvals(self.A)))) if n else 0.0
             self._rho = rho
+            scope = {"GapClosed": GapClosed}
+            exec(compile(_rk4_source(self._f.rows, self._g.rows, self._gap, self._bias),  # noqa: S102
+                         "<rk4>", "exec"), scope)                       # (numbers only)
+            self._rk4_compiled = scope["rk4"]
         self.reset()
 
     def reset(self):
@@ -305,29 +352,14 @@ class PlantStepper:
             y = [q * math.floor(v / q + 0.5) if q > 0 else v for v, q in zip(y, self.res)]
         return y
 
-    def _forces(self, x, u, d):
-        """x' of force_model 1: the electromagnetic force in place of each command, plus d."""
-        g = self._g(x)
-        F = []
-        for k, (gk, uk, dk, gap, bias) in enumerate(zip(g, u, d, self._gap, self._bias)):
-            if not abs(gk) < gap:
-                raise GapClosed(k, gk / gap)
-            F.append(em_force(gk, uk, gap, bias) + dk)
-        return self._f(x + F)
-
     def _rk4(self, u, d, h):
-        """Classical RK4 over the step in m = ceil(h rho(A) / RK4_STEP) equal substeps."""
+        """Classical RK4 over the step in m = ceil(h rho(A) / RK4_STEP) equal substeps, the
+        command and the load held: ``x' = A x + B F``, ``F_k = em_force(G_k x, u_k) + d_k``
+        (a gap that closes raises :class:`GapClosed`). Compiled once per plant into
+        straight-line code (:func:`_rk4_source`), the same operations in the same order as
+        the loops written out there."""
         m = max(1, math.ceil(h * self._rho / RK4_STEP))
-        dt = h / m
-        x = list(self.x)
-        for _ in range(m):
-            k1 = self._forces(x, u, d)
-            k2 = self._forces([a + 0.5 * dt * b for a, b in zip(x, k1)], u, d)
-            k3 = self._forces([a + 0.5 * dt * b for a, b in zip(x, k2)], u, d)
-            k4 = self._forces([a + dt * b for a, b in zip(x, k3)], u, d)
-            x = [a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)]
-        return x
+        return self._rk4_compiled(self.x, u, d, h / m, m)
 
     def _stop(self, x):
         """Project ``x`` (in place) onto the stops it is beyond; True if it was beyond one."""
