@@ -476,15 +476,10 @@ class PlantSlave(TableSlave):
 
     def _outputs(self, plant):
         values = self.values
-        if plant.delay or plant.quantized:
-            y = plant.measured([values[vr] for vr in self._n])
-            for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
-                values[vr_x] = xj
-                values[vr_y] = yj
-        else:                                   # measured() without delay or resolution: x + n
-            for vr_x, vr_y, vr_n, xj in zip(self._x, self._y, self._n, plant.x):
-                values[vr_x] = xj
-                values[vr_y] = xj + values[vr_n]
+        y = plant.measured([values[vr] for vr in self._n])
+        for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
+            values[vr_x] = xj
+            values[vr_y] = yj
         values[self._at_stop] = 1.0 if plant.at_stop else 0.0
 
     def _step(self, t, h):

@@ -113,21 +113,26 @@ def _peak_alloc(fn):
     return peak
 
 
+def _scalar_design(controller):
+    """The baseline's inputs, read back from the paper's controller FMU: its gains
+    (K_pos, K_vel, K_int, N_u) and its model A (2 x 2), B (2)."""
+    probe = Fmu(controller, "probe")
+    try:
+        probe.initialize(0.0)
+        gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
+        m = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
+    finally:
+        probe.close()
+    return gains, [[m[0], m[1]], [m[2], m[3]]], [m[4], m[5]]
+
+
 def bench(fmu_dir, duration=1.0, repeat=3, flavour="python", pair=None):
     """Run the benchmark and print its figures; returns them as a dict."""
     sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration, flavour=flavour, pair=pair)
     n = sc.n_steps
     paths = fmu_paths(fmu_dir, flavour, pair)
     if pair is None:
-        probe = Fmu(paths["controller"], "probe")
-        try:
-            probe.initialize(0.0)
-            gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
-            model = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
-        finally:
-            probe.close()
-        A = [[model[0], model[1]], [model[2], model[3]]]
-        B = [model[4], model[5]]
+        gains, A, B = _scalar_design(paths["controller"])
         baseline_n = lambda steps: baseline_loop(gains, A, B, sc.amplitude, steps)  # noqa: E731
         tracked = np.array([1.0, 0.0])
     else:
@@ -254,14 +259,7 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
 
     sc = Scenario(mode="multiscale", amplitude=1e-3, duration=duration)
     n = sc.n_steps
-    probe = Fmu(fmu_paths(fmu_dir, "python")["controller"], "probe")
-    try:
-        probe.initialize(0.0)
-        gains = probe.get(["K_pos", "K_vel", "K_int", "N_u"])
-        model = probe.get(["a11", "a12", "a21", "a22", "b1", "b2"])
-    finally:
-        probe.close()
-    A, B = [[model[0], model[1]], [model[2], model[3]]], [model[4], model[5]]
+    gains, A, B = _scalar_design(fmu_paths(fmu_dir, "python")["controller"])
     base = _best(lambda: baseline_loop(gains, A, B, sc.amplitude, n), repeat)
     rows = [("plain Python loop (baseline)", base / n, base, None)]
     harness = {}

@@ -6,10 +6,7 @@ It is how the FMUs behave in a toolchain that is not Python (the Python flavour'
 loads the libpython recorded at build time), and it gives the bench its C-host figures.
 """
 
-import hashlib
 import io
-import os
-import shutil
 import subprocess
 import tempfile
 import time
@@ -18,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import compile_c
 from .fmu import model_description
 from .scenario import H, fmu_paths
 
@@ -34,22 +32,12 @@ def build_host(compiler=None):
     Raises RuntimeError with the compiler's message if it cannot be built."""
     import fmpy
 
-    compiler = compiler or shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if compiler is None:
-        raise RuntimeError("the C host needs a C compiler (cc or gcc)")
-    text = SOURCE.read_bytes()
-    folder = Path(tempfile.gettempdir()) / f"multiscale-fmu-{os.getuid() if hasattr(os, 'getuid') else 0}"
-    exe = folder / f"fmi2_host-{hashlib.sha1(text).hexdigest()[:12]}"
-    if not exe.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        partial = folder / f".{exe.name}.{os.getpid()}"
-        proc = subprocess.run([compiler, "-O2", "-Wall", "-Werror",
-                               f"-I{Path(fmpy.__file__).parent / 'c-code'}", str(SOURCE),
-                               "-o", str(partial), "-ldl"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"the C host does not compile: {proc.stderr.strip()[-500:]}")
-        os.replace(partial, exe)
-    return exe
+    try:
+        return compile_c(SOURCE, "fmi2_host", ["-O2", "-Wall", "-Werror",
+                                                f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-ldl"],
+                         compiler)
+    except RuntimeError as exc:
+        raise RuntimeError(f"the C host cannot be built: {exc}") from None
 
 
 def host_arguments(fmu_dir, workdir, flavour="python", n=1500, h=H, r=1e-3, every=1, steps="fixed"):

@@ -9,12 +9,10 @@ the Python loop.
 """
 
 import ctypes
-import hashlib
 import os
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
+
+from .files import compile_c
 
 __all__ = ["loop", "Port", "ports_of"]
 
@@ -41,20 +39,10 @@ class Port(ctypes.Structure):
 def _build():
     if os.environ.get("MULTISCALE_FASTLOOP") == "0":
         return None
-    compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-    if compiler is None:
-        return None
-    text = SOURCE.read_bytes()
-    folder = Path(tempfile.gettempdir()) / f"multiscale-fmu-{os.getuid() if hasattr(os, 'getuid') else 0}"
-    library = folder / f"fastloop-{hashlib.sha1(text).hexdigest()[:12]}.so"
-    if not library.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        partial = folder / f".{library.name}.{os.getpid()}"
-        proc = subprocess.run([compiler, "-shared", "-fPIC", "-O2", str(SOURCE), "-o", str(partial)],
-                              capture_output=True, text=True)
-        if proc.returncode != 0:
-            return None
-        os.replace(partial, library)
+    try:
+        library = compile_c(SOURCE, "fastloop", ["-shared", "-fPIC", "-O2"])
+    except RuntimeError:
+        return None                               # no compiler: the Python loop
     # PyDLL: called with the GIL held, as the Python loop's calls are. Released, every call
     # of a pythonfmu FMU would take it back, and any other Python thread (a Dask worker's
     # event loop) would get it in between: each call then waits for the switch interval.

@@ -1,15 +1,17 @@
 """Writing results: CSV columns with a header line, JSON without NaN, output folders replaced whole."""
 
+import hashlib
 import json
 import os
 import shutil
+import subprocess
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_columns", "write_table", "write_json", "json_safe", "check_output_folder",
+__all__ = ["compile_c", "write_columns", "write_table", "write_json", "json_safe", "check_output_folder",
            "output_folder", "MARKER"]
 
 
@@ -96,3 +98,26 @@ def _replace(tmp, path):
                              f"the results are in {tmp}")
         shutil.rmtree(path)
     tmp.rename(path)
+
+
+def compile_c(source, stem, flags, compiler=None):
+    """Compile the C file ``source`` once per source text into the temporary folder
+    (``<stem>-<sha1 of the text>``, written under a private name and renamed, so concurrent
+    processes never see half a file); its path. ``flags``: the compiler's arguments besides
+    the source and ``-o``. Raises RuntimeError if no compiler is found (``$CC``, ``cc``,
+    ``gcc``) or with the compiler's message if it fails."""
+    compiler = compiler or shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+    if compiler is None:
+        raise RuntimeError("no C compiler (cc or gcc)")
+    text = Path(source).read_bytes()
+    folder = Path(tempfile.gettempdir()) / f"multiscale-fmu-{os.getuid() if hasattr(os, 'getuid') else 0}"
+    out = folder / f"{stem}-{hashlib.sha1(text).hexdigest()[:12]}"
+    if not out.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        partial = folder / f".{out.name}.{os.getpid()}"
+        proc = subprocess.run([compiler, *flags, str(source), "-o", str(partial)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{Path(source).name} does not compile: {proc.stderr.strip()[-500:]}")
+        os.replace(partial, out)
+    return out

@@ -177,7 +177,6 @@ class SampledLaw:
         # the saturation (only used when a limit is finite)
         F = design.N_u + design.K_C @ design.N_x
         self._model_u = matvec(np.hstack([-design.K_C, np.zeros((r, p)), F, np.zeros((r, n))]).tolist())
-        self._feedforward = matvec(F.tolist())
         Ad, Bd = zoh(A, B, Ts)
         self._bd = tuple(tuple(row) for row in Bd.tolist())
         if self.limited:
@@ -186,7 +185,7 @@ class SampledLaw:
             keep = np.isfinite(limits)                 # rows of an infinite limit never bind
             self._H, self._G, self._limits = H[keep], G[keep], limits[keep]
         self._ki = tuple(tuple(row) for row in np.asarray(design.K_I, dtype=float).tolist())
-        self._cp0 = tuple(tuple(row) for row in as_matrix("C'", Cp).tolist())
+        self._cp = _rows(as_matrix("C'", Cp))                # the tracked outputs
         self._snapshot = attrgetter(*self.STATE)      # this class's STATE, as one tuple
         self.reset()
 
@@ -194,7 +193,8 @@ class SampledLaw:
         """The reference model's setpoint, by a scalar reference governor (Gilbert and
         Kolmanovsky): from the previous one, the largest step ``lam`` in [0, 1] toward ``r``
         such that, were ``r_m`` held from now on, the model's own command ``u_m = F r_m -
-        K_C x_m`` would stay within ``+-u_max`` at every future sample (:func:`governor_rows`:
+        K_C x_m`` would stay within ``+-u_max``, and its tracked outputs within the controller's
+        ``+-travel``, at every future sample (:func:`governor_rows`:
         the samples of the model's settling, and its steady state). Holding the previous
         ``r_m`` (``lam = 0``) is always admissible, so the model never needs more than its
         limits: it stays a trajectory the plant can follow. Clipping ``u_m`` alone is not
@@ -278,7 +278,7 @@ class SampledLaw:
         the governed setpoint at the model's output."""
         self.s = list(self.s0)
         self.u = [0.0] * self.r
-        self.r_gov = [sum(map(mul, row, self.s0[:self.n])) for row in self._cp0]
+        self.r_gov = [sum(map(mul, row, self.s0[:self.n])) for row in self._cp]
 
     def _linear(self, w):
         """``(z, z_m, out)`` of a sample: the linear law's ``out = M z``, ``z = [s; w]``; with a
@@ -364,13 +364,9 @@ class _SwitchingLaw(SampledLaw):
 
     STATE = SampledLaw.STATE + ("r_prev", "step_size", "since")
 
-    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1, travel=None):
-        self._cp = _rows(as_matrix("C'", Cp))
-        super().__init__(A, B, Cp, design, Ts, mode, xm0, u_max, anti_windup, travel)
-
     def reset(self):
         super().reset()
-        self.r_prev = [sum(map(mul, row, self.s0[:self.n])) for row in self._cp]
+        self.r_prev = list(self.r_gov)               # the model's output at rest: C' xm0
         self.step_size = 0.0        # max |r - r_prev| of the latest setpoint change
         self.since = None           # samples since that change (None: no change yet)
 

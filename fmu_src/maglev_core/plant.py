@@ -59,7 +59,7 @@ def em_force(g, u, gap, F_bias):
 def _rk4_source(f_rows, g_rows, gap, bias):
     """Source of ``rk4(x, u, d, dt, m)``: m classical RK4 substeps of ``x' = [A B] [x; F]``
     with ``F_k = em_force(g_k, u_k, gap_k, bias_k) + d_k``, ``g = G x``, written out for these
-    matrices (``f_rows``: [A B], ``g_rows``: G, as matvec rows), with the arithmetic of
+    matrices (``f_rows``: [A B], ``g_rows``: G, lists of floats), with the arithmetic of
     :func:`em_force` and of the loops ``k1 .. k4``: per stage the gaps, their check, the
     forces, then each derivative as the left-to-right sum of its row."""
     n, r = len(f_rows), len(g_rows)
@@ -242,11 +242,11 @@ class PlantStepper:
         travel = [] if travel is None else [float(v) for v in travel]
         P = np.zeros((len(travel), n)) if P is None else np.asarray(P, dtype=float)
         # (index, travel, row of P, the row as a tuple: the check of every step in plain floats)
-        self._stops = [(i, t, P[i], tuple(float(v) for v in P[i]))
+        self._stops = [(i, t, tuple(float(v) for v in P[i]))
                        for i, t in enumerate(travel) if math.isfinite(t)]
         # the check of every step, compiled: is any stopped output at or beyond its stop?
-        self._beyond = beyond([row for _, _, _, row in self._stops],
-                              [t for _, t, _, _ in self._stops]) if self._stops else None
+        self._beyond = beyond([row for _, _, row in self._stops],
+                              [t for _, t, _ in self._stops]) if self._stops else None
         self._rate = (P @ self.A) if len(travel) else P          # d/dt P x = P A x (+ P B f)
         self.res = [0.0] * n if res is None else [float(v) for v in res]
         self.quantized = any(q > 0 for q in self.res)
@@ -254,12 +254,12 @@ class PlantStepper:
         self.force_model = int(force_model)
         if self.force_model:
             self._gap, self._bias = [float(v) for v in gap], [float(v) for v in F_bias]
-            self._g = matvec(np.asarray(G, dtype=float).tolist())
-            self._f = matvec(np.hstack([self.A, self.B]).tolist())       # x' = [A B] [x; F]
             rho = float(np.max(np.abs(np.linalg.eigvals(self.A)))) if n else 0.0
             self._rho = rho
             scope = {"GapClosed": GapClosed}
-            exec(compile(_rk4_source(self._f.rows, self._g.rows, self._gap, self._bias),  # noqa: S102
+            f_rows = np.hstack([self.A, self.B]).tolist()                 # x' = [A B] [x; F]
+            g_rows = np.asarray(G, dtype=float).tolist()                  # the gaps G x
+            exec(compile(_rk4_source(f_rows, g_rows, self._gap, self._bias),  # noqa: S102
                          "<rk4>", "exec"), scope)                       # (numbers only)
             self._rk4_compiled = scope["rk4"]
         self.reset()
@@ -364,10 +364,10 @@ class PlantStepper:
     def _stop(self, x):
         """Project ``x`` (in place) onto the stops it is beyond; True if it was beyond one."""
         rows, target = [], []
-        for i, travel, p, row in self._stops:
+        for i, travel, row in self._stops:
             pos = sum(map(mul, row, x))
             if abs(pos) >= travel:
-                rows += [p, self._rate[i]]
+                rows += [row, self._rate[i]]
                 target += [math.copysign(travel, pos), 0.0]
         if not rows:
             return False
