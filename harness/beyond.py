@@ -111,11 +111,11 @@ def _saturation(ctx):
             res = sim(ctx, "multiscale", amplitude=amp, duration=SAT_DURATION, **told)
             out["steps"][step]["multiscale_told_travel"] = _saturation_metrics(res, amp)
             cols[f"{step}.multiscale_told_travel.x_pos_m"] = res["loop.y"]
-            for ax in axes[row]:
-                ax.plot(res["time"] * 1e3, res["loop.y"] * 1e3, color="k", lw=1.0,
-                        label=f"multiscale, governor told travel = {TOLD_TRAVEL * 1e3:g} mm: "
-                              "stops short of the stop")
-                ax.legend(fontsize=6.5, loc="lower right")
+            ax = axes[row, 0]                     # run with anti-windup on: the left panel
+            ax.plot(res["time"] * 1e3, res["loop.y"] * 1e3, color="k", lw=1.0,
+                    label=f"multiscale, governor told travel = {TOLD_TRAVEL * 1e3:g} mm: "
+                          "stops short of the stop")
+            ax.legend(fontsize=6.5, loc="lower right")
     for ax in axes[-1]:
         ax.set_xlabel("time (ms)")
     fig.suptitle(wrap_title(
@@ -285,7 +285,7 @@ def _nonlinear(ctx):
     t = nl["time"]
     out = {"tolerance": BREAK_TOLERANCE, "u_max_N": NL_U_MAX, "steps": {}}
     cols = {"time_s": t}
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12.5, 4.8))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12.5, 5.6))
     for key, (amp, z_nl, z_lin) in runs.items():
         small = runs[key[0] + f"{NL_STEPS[0]:g}"]
         out["steps"][key] = {
@@ -299,9 +299,11 @@ def _nonlinear(ctx):
             ax.plot(t * 1e3, z_nl, lw=1.0, ls="-" if amp > 0 else "--",
                     label=f"nonlinear, {'+' if amp > 0 else ''}{eng(amp, 'm')}")
     for i, (measure, (legend, style)) in enumerate(NL_MEASURES.items()):
+        # against the 100-nm response, the 100-nm step itself is 0 by definition: left out
+        steps = NL_STEPS if measure == "force_law" else NL_STEPS[1:]
         d = [max(out["steps"][f"+{a:g}"][measure], out["steps"][f"-{a:g}"][measure], 1e-17)
-             for a in NL_STEPS]
-        ax2.loglog(np.array(NL_STEPS) * 1e3, d, style, ms=4, color=f"C{i}", label=legend)
+             for a in steps]
+        ax2.loglog(np.array(steps) * 1e3, d, style, ms=4, color=f"C{i}", label=legend)
         for sign in "+-":
             out[f"break_{measure}_{'up' if sign == '+' else 'down'}_m"] = _break(out["steps"], sign, measure)
     ax2.axhline(BREAK_TOLERANCE, color="tab:red", lw=0.8, ls=":",
@@ -314,7 +316,7 @@ def _nonlinear(ctx):
     ax2.set_xlabel("step size (mm)")
     ax2.set_ylabel("max |difference of normalized responses| (up or down)")
     ax2.grid(True, which="both", alpha=0.3)
-    ax2.legend(fontsize=6.5, loc="lower right")
+    ax2.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.14))
     fig.suptitle(wrap_title(
         "Beyond the paper: Fig. 3's nano/macro consistency with the electromagnetic force law "
         f"(force_model = 1, gap 5 mm, F_bias {NL_U_MAX:.3f} N: the pair's range, told to the "
