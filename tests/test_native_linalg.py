@@ -229,11 +229,29 @@ def test_sym_eig_matches_eigvalsh(la):
         assert np.max(np.abs(w - ref)) <= 1e-14 * n * np.max(np.abs(ref))
 
 
-def _match(w, ref):
-    """Largest distance between the two sets of eigenvalues, best pairing, relative to max |ref|."""
+def _eig_bound(A):
+    """Reference eigenvalues of A and the error each may carry in any backward-stable method.
+
+    First-order perturbation theory: a backward error E with ||E||_F <= c n eps ||A||_F moves
+    an eigenvalue by at most kappa_i ||E||_F, kappa_i = 1 / |y_i^H x_i| its condition number
+    (unit left and right eigenvectors). Two such methods (ours and LAPACK's) differ by at most
+    twice that; c = 4 covers the Hessenberg reduction and the QR sweeps of both. The bound
+    follows from the method, not from one machine's rounding."""
+    w, vl, vr = sl.eig(A, left=True, right=True)
+    vl = vl / np.linalg.norm(vl, axis=0)
+    vr = vr / np.linalg.norm(vr, axis=0)
+    kappa = 1.0 / np.maximum(np.abs(np.sum(vl.conj() * vr, axis=0)), 1e-300)
+    n = A.shape[0]
+    return w, 2 * 4 * n * EPS * np.linalg.norm(A) * kappa
+
+
+def _match(w, A):
+    """Largest distance between our eigenvalues w and the reference ones of A (best pairing),
+    in units of each reference eigenvalue's error bound (:func:`_eig_bound`): <= 1 passes."""
+    ref, bound = _eig_bound(A)
     d = np.abs(w[:, None] - ref[None, :])
     r, c = linear_sum_assignment(d)
-    return d[r, c].max() / np.abs(ref).max()
+    return float(np.max(d[r, c] / np.maximum(bound[c], np.finfo(float).tiny)))
 
 
 def _check_pairs(wr, wi):
@@ -254,7 +272,7 @@ def test_eig_matches_numpy_on_random_matrices(la):
         A = rng.standard_normal((n, n)) * 10 ** rng.uniform(-4, 4)
         rc, wr, wi = la.eig(A)
         ref = np.linalg.eigvals(A)
-        assert rc == LA_OK and _match(wr + 1j * wi, ref) <= 1e-10
+        assert rc == LA_OK and _match(wr + 1j * wi, A) <= 1
         _check_pairs(wr, wi)
         assert np.sum(wi == 0.0) == np.sum(ref.imag == 0.0)     # real ones: wi exactly 0
 
@@ -278,13 +296,13 @@ def test_eig_on_structured_matrices(la):
         V = rng.standard_normal((n, n))
         A = V @ D @ np.linalg.inv(V)
         rc, wr, wi = la.eig(A)
-        assert rc == LA_OK and _match(wr + 1j * wi, np.linalg.eigvals(A)) <= 1e-10
+        assert rc == LA_OK and _match(wr + 1j * wi, A) <= 1
     # the paper's augmented maglev matrix (an exact zero column), triangular, companion
     for A in (np.array([[-5.69, 1, 0], [5477.53, 0, 0], [1, 0, 0]]),
               np.triu(rng.standard_normal((12, 12))),
               np.vstack([-np.poly(np.arange(1.0, 9.0))[1:], np.eye(8)[:7]])):
         rc, wr, wi = la.eig(A)
-        assert rc == LA_OK and _match(wr + 1j * wi, np.linalg.eigvals(A)) <= 1e-10
+        assert rc == LA_OK and _match(wr + 1j * wi, A) <= 1
         assert np.all(wi == 0.0)
 
 
@@ -306,7 +324,7 @@ def test_extreme_magnitudes(la, scale):
     rng = np.random.default_rng(21)
     A = rng.standard_normal((8, 8)) * scale
     rc, wr, wi = la.eig(A)
-    assert rc == LA_OK and _match(wr + 1j * wi, np.linalg.eigvals(A)) <= 1e-12
+    assert rc == LA_OK and _match(wr + 1j * wi, A) <= 1
     rc, w = la.sym_eig(A + A.T)
     assert rc == LA_OK and np.max(np.abs(w - np.linalg.eigvalsh(A + A.T))) <= 1e-13 * np.max(np.abs(w))
     rc, s = la.svd_values(A)
