@@ -1,13 +1,12 @@
 """Build, complete and validate the FMUs: ``python build_fmu.py [--native] [--spec FILE] [--out DIR]``.
 
-A thin command over the package :mod:`fmu_src.fmu_build` (one module per
-concern; its docstring says what is built). Any problem ends the build with
-a non-zero exit and one line.
+A thin command over :mod:`multiscale_fmu.build` (the same as ``multiscale-fmu build``), for
+the checkout after ``pip install -e .``.
 """
 
 import sys
 
-from fmu_src.fmu_build import BuildError, build, main  # noqa: F401  (build: the tests' entry)
+from multiscale_fmu.build import main
 
 if __name__ == "__main__":
     sys.exit(main())

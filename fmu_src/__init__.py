@@ -1,0 +1,34 @@
+"""multiscale_fmu: multiscale (reduced-order model-following optimal PI) control of a maglev
+nanopositioner as FMI co-simulation FMUs, and the tools around them.
+
+One import name everywhere (the checkout through ``pip install -e .``, the wheel, the tests,
+the build and the copy each Python FMU carries). The layers, each importing only those
+above it in this list:
+
+* :mod:`multiscale_fmu.control`: the control mathematics (design, laws, plant, kernels), no FMI;
+* :mod:`multiscale_fmu.interface`: the FMU interface (spec format, variable tables, the
+  parameter rules);
+* :mod:`multiscale_fmu.slaves` (the Python flavour, pythonfmu slaves with a binary shim) and
+  ``native/`` (the C flavour's sources), each with its FMI binding apart from the model;
+* :mod:`multiscale_fmu.build`: building, completing and validating the FMUs;
+* :mod:`multiscale_fmu.harness`: running them (runtime, hosts, studies, command line).
+
+``__version__`` is the installed distribution's version (its one definition is
+``pyproject.toml``).
+"""
+
+if __name__ != "multiscale_fmu":       # the folder fmu_src/ imported under its folder's name
+    raise ImportError(f"fmu_src/ is the package multiscale_fmu, not {__name__!r}: install the "
+                      "checkout (pip install -e .) and import multiscale_fmu")
+
+
+def __getattr__(name):
+    # lazy: the FMUs import this package too and need no distribution metadata
+    if name == "__version__":
+        from importlib import metadata
+
+        try:
+            return metadata.version("multiscale-fmu")
+        except metadata.PackageNotFoundError:
+            return "0+unknown"
+    raise AttributeError(f"module 'multiscale_fmu' has no attribute {name!r}")

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from harness.cli import main
+from multiscale_fmu.harness.cli import main
 
 pytestmark = pytest.mark.fmu
 

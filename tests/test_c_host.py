@@ -7,8 +7,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from harness.chost import run_host
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.hosts.chost import run_host
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = [pytest.mark.fmu,
               pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")]

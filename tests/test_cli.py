@@ -5,13 +5,14 @@ import json
 import shutil
 import subprocess
 import sys
+from importlib import metadata
 
 import numpy as np
 import pytest
 
-from harness.cli import main
-from harness.files import MARKER
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.cli import main
+from multiscale_fmu.harness.runtime.files import MARKER
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 STEP = ["step", "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "0.02"]
@@ -73,10 +74,10 @@ def test_a_bad_argument_is_refused_in_one_line(capsys, fmu_dir, tmp_path, argv, 
 
 
 def test_no_traceback_for_a_bad_argument_in_a_fresh_process(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), *STEP[:-1], "-5",
+    proc = subprocess.run([sys.executable, "-m", "multiscale_fmu", "--fmus", str(fmu_dir), *STEP[:-1], "-5",
                            "--out", str(tmp_path / "o")], capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert proc.stderr.startswith("python -m harness: argument --duration")
+    assert proc.stderr.startswith("python -m multiscale_fmu: argument --duration")
 
 
 def test_negative_numbers_and_options_in_any_position(capsys, fmu_dir, tmp_path):
@@ -155,7 +156,7 @@ def test_paper_only_writes_only_its_own_figures(capsys, fmu_dir, tmp_path):
 def test_version(capsys):
     with pytest.raises(SystemExit) as info:
         main(["--version"])
-    assert info.value.code == 0 and capsys.readouterr().out.strip() == "multiscale-fmu 0.1.0"
+    assert info.value.code == 0 and capsys.readouterr().out.strip() == f"multiscale-fmu {metadata.version('multiscale-fmu')}"
 
 
 def test_step_notes_a_plant_limit_the_controller_is_not_told(fmu_dir, tmp_path, capsys):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import oracle
-from maglev_core import (CONTROLLER, PLANT, CONVENTIONAL, MULTISCALE, DesignError, DimensionError, PlantStepper,
-                         SampleClock, SampledLaw, build_controller, build_plant, feedforward,
-                         lqr_pi, zoh)
+from multiscale_fmu.control import (CONVENTIONAL, MULTISCALE, DesignError, DimensionError,
+                                    PlantStepper, SampleClock, SampledLaw, feedforward, lqr_pi, zoh)
+from multiscale_fmu.interface import CONTROLLER, PLANT, build_controller, build_plant
 
 A, B, CP, TS = oracle.A, oracle.B, oracle.CP, oracle.TS
 Q = [2e6, 1e3, 1e12]
@@ -234,7 +234,7 @@ def test_switching_parameters_are_checked(params, match):
 
 
 def test_discrete_design_matches_python_control_dlqr():
-    from maglev_core import dlqr_pi
+    from multiscale_fmu.control import dlqr_pi
     KC, KI, _, _ = oracle.gains(1e12, discrete_Ts=TS)
     d = dlqr_pi(A, B, CP, Q, [[1.0]], TS)
     assert rel_err(d.K_C, KC) < 1e-9 and rel_err(d.K_I, KI) < 1e-9
@@ -269,7 +269,7 @@ def test_discrete_design_closed_loop_matches_the_oracle():
 def test_matvec_is_the_left_to_right_sum_of_each_row():
     """The compiled product equals the plain left-to-right sum bit for bit (the native
     flavour's loop) and numpy's product to rounding; bad matrices are refused."""
-    from maglev_core.kernel import matvec
+    from multiscale_fmu.control.kernel import matvec
 
     rng = np.random.default_rng(5)
     for m, n in ((1, 1), (3, 6), (24, 36)):
@@ -292,7 +292,7 @@ def test_matvec_is_the_left_to_right_sum_of_each_row():
 def test_beyond_is_the_stop_check_of_the_left_to_right_sums():
     """The plant's compiled stop check equals any(|row . z| >= limit) with the rows summed
     left to right (zero terms left out change no magnitude), at and around the limits."""
-    from maglev_core.kernel import beyond
+    from multiscale_fmu.control.kernel import beyond
 
     rng = np.random.default_rng(8)
     for m, n in ((1, 2), (3, 12), (6, 12)):
@@ -324,7 +324,7 @@ def test_the_compiled_rk4_is_the_readable_one_bit_for_bit():
     """force_model 1's integrator is generated straight-line code; it must be the RK4 written
     with em_force and left-to-right sums, bit for bit, for one and several substeps, SISO
     and MIMO, and raise GapClosed where that one does."""
-    from maglev_core.plant import GapClosed, PlantStepper, em_force
+    from multiscale_fmu.control.plant import GapClosed, PlantStepper, em_force
 
     def reference(A, B, G, gap, bias, x, u, d, dt, m):
         F_rows = np.hstack([A, B]).tolist()

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from importlib import metadata
 
 import numpy as np
 import pytest
@@ -21,10 +22,10 @@ MODELS = sorted(TOLERANCE)
 @pytest.fixture(scope="module")
 def cross_check(fmu_dir, tmp_path_factory):
     out = tmp_path_factory.mktemp("cross-check")
-    proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), "crosscheck",
+    proc = subprocess.run([sys.executable, "-m", "multiscale_fmu", "--fmus", str(fmu_dir), "crosscheck",
                            "--out", str(out)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    return out / "fmus" / "2.0" / "cs" / "linux64" / "multiscale-fmu" / "0.1.0"
+    return out / "fmus" / "2.0" / "cs" / "linux64" / "multiscale-fmu" / metadata.version("multiscale-fmu")
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 

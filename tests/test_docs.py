@@ -5,8 +5,8 @@ points to nothing outside the repository."""
 import re
 from pathlib import Path
 
-from fmu_src.fmu_build.docs import variable_table
-from fmu_src.maglev_core.parameters import CONTROLLER, PLANT
+from multiscale_fmu.build.docs import variable_table
+from multiscale_fmu.interface.parameters import CONTROLLER, PLANT
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -15,7 +15,7 @@ def test_the_committed_variable_tables_are_the_generated_ones():
     for iface in (CONTROLLER, PLANT):
         committed = (ROOT / "docs" / "variables" / f"{iface.model_identifier}.md").read_text()
         assert committed == variable_table(iface), (
-            f"regenerate with: python -m fmu_src.fmu_build.docs docs/variables ({iface.model_identifier})")
+            f"regenerate with: python -m multiscale_fmu.build.docs docs/variables ({iface.model_identifier})")
 
 
 def test_every_real_variable_has_a_unit_and_a_description():

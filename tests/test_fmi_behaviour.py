@@ -8,8 +8,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from harness.fmu import Fmu
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.runtime.fmu import Fmu
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 H = 2e-4
@@ -66,7 +66,7 @@ def test_restored_state_replays_bit_identically(fmu_dir, mode, flavour):
 
 SERIALIZED = textwrap.dedent('''
     import json, sys
-    from harness.fmu import Fmu
+    from multiscale_fmu.harness.runtime.fmu import Fmu
     DRIVER
     fmus, mode, task, path, suffix = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5]
     c = Fmu(f"{fmus}/MultiscaleController{suffix}.fmu", "c", {"mode": mode})
@@ -102,7 +102,7 @@ def test_serialized_state_restores_in_a_fresh_process(fmu_dir, tmp_path, mode, f
 
 @pytest.mark.parametrize("flavour", ["python", "native"])
 def test_a_foreign_state_is_refused_with_fmi2error(fmu_dir, flavour):
-    from harness.fmu import FmuError
+    from multiscale_fmu.harness.runtime.fmu import FmuError
     c, p = pair(fmu_dir, 1, flavour)
     try:
         blob = p.serialize_state(p.get_state())          # a plant's state into a controller
@@ -146,7 +146,7 @@ def test_a_fixed_parameter_cannot_change_after_initialization(fmu_dir, flavour):
     """Refused with fmi2Error; the instance is then in the error state (FMI 2.0): it still
     answers getters, refuses fmi2DoStep naming the state, and a saved state or fmi2Reset
     brings it back."""
-    from harness.fmu import FmuError
+    from multiscale_fmu.harness.runtime.fmu import FmuError
     c, p = pair(fmu_dir, 1, flavour)
     try:
         saved = p.get_state()
@@ -190,10 +190,11 @@ def test_a_wrong_value_reference_is_an_error_not_a_crash(fmu_dir, flavour):
 
 
 def test_fmus_of_different_builds_do_not_share_a_process(fmu_dir, tmp_path):
-    """One interpreter holds one copy of a module: a second Python FMU whose maglev_core
-    differs from the one already loaded is refused at fmi2Instantiate (NULL, with the file
-    and the way out in the message) instead of running the other build's code; a copy of the
-    same build extracted elsewhere runs."""
+    """One interpreter holds one copy of a module: in the harness's process (multiscale_fmu of
+    the checkout loaded), an FMU whose copy of multiscale_fmu differs from it (a stale build,
+    another release) is refused at fmi2Instantiate (NULL, with the file and the way out in
+    the message) instead of running code it does not carry; a copy of the same build
+    extracted elsewhere runs."""
     import shutil
     import zipfile
 
@@ -202,11 +203,11 @@ def test_fmus_of_different_builds_do_not_share_a_process(fmu_dir, tmp_path):
     with zipfile.ZipFile(fmu_dir / "MaglevPlant.fmu") as src, zipfile.ZipFile(other, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
-            if item.filename == "resources/maglev_core/plant.py":
+            if item.filename == "resources/multiscale_fmu/control/plant.py":
                 data += b"\\n# another build\\n"
             dst.writestr(item, data)
     script = textwrap.dedent(f"""
-        from harness.fmu import Fmu, FmuError
+        from multiscale_fmu.harness.runtime.fmu import Fmu, FmuError
         first = Fmu({str(fmu_dir / "MaglevPlant.fmu")!r}, "first"); first.initialize(0.0)
         twin = Fmu({str(same)!r}, "twin"); twin.initialize(0.0); twin.do_step(0.0, 2e-4)
         try:
@@ -221,5 +222,5 @@ def test_fmus_of_different_builds_do_not_share_a_process(fmu_dir, tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = proc.stdout
     assert "REFUSED" in out and "ACCEPTED" not in out, out
-    assert "another build of these FMUs" in out and "maglev_core/plant.py differs" in out, out
+    assert "this FMU's multiscale_fmu/control/plant.py differs from it" in out, out
     assert "run this one in a process of its own" in out and "FIRST STILL RUNS" in out, out

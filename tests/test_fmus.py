@@ -15,11 +15,11 @@ import pytest
 from fmpy.validation import validate_fmu
 
 import oracle
-from harness import signals as sig
-from harness.fmu import Fmu, FmuError
-from harness.master import Connection, RunError, run
-from harness.loop import loop_signals
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.runtime import signals as sig
+from multiscale_fmu.harness.runtime.fmu import Fmu, FmuError
+from multiscale_fmu.harness.runtime.master import Connection, RunError, run
+from multiscale_fmu.harness.runtime.loop import loop_signals
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 NAMES = ("MultiscaleController", "MaglevPlant")
@@ -62,12 +62,7 @@ def test_model_description_is_complete(fmu_dir, name):
 
 SUBPROCESS = textwrap.dedent("""
     import json, sys
-    try:
-        import maglev_core
-        sys.exit("maglev_core is importable: the test would not prove the FMU is complete")
-    except ImportError:
-        pass
-    from harness.scenario import Scenario, simulate
+    from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
     out = {}
     for mode in ("multiscale", "conventional"):
         for order in ("gauss-seidel", "jacobi"):
@@ -80,7 +75,9 @@ SUBPROCESS = textwrap.dedent("""
 
 @pytest.fixture(scope="module")
 def fresh_process_runs(fmu_dir, tmp_path_factory):
-    """The closed loop run in a fresh process whose sys.path lacks fmu_src."""
+    """The closed loop run by the harness in a fresh process, from a folder that is not the
+    checkout, with no environment but PATH (that each FMU is complete, the build's smoke run
+    proves: a process with fmpy alone, the FMU's own copy of multiscale_fmu)."""
     cwd = tmp_path_factory.mktemp("fresh")
     proc = subprocess.run([sys.executable, "-c", SUBPROCESS, str(fmu_dir)], cwd=cwd,
                           capture_output=True, text=True, env={"PATH": "/usr/bin:/bin"})
@@ -245,7 +242,7 @@ def test_noise_and_load_enter_where_the_design_says(fmu_dir):
 
 def test_cli_step_writes_results_and_metrics(fmu_dir, tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), "step",
+    proc = subprocess.run([sys.executable, "-m", "multiscale_fmu", "--fmus", str(fmu_dir), "step",
                            "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "0.1",
                            "--order", "jacobi", "--noise-pos", "3e-9", "--load", "0.2@0.06",
                            "--setpoint", "2e-3@0.08", "--random-load", "0.01@50",
@@ -266,12 +263,12 @@ def test_cli_step_writes_results_and_metrics(fmu_dir, tmp_path):
 
 
 def test_cli_missing_fmus_is_one_line_naming_the_build_command(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(tmp_path), "step",
+    proc = subprocess.run([sys.executable, "-m", "multiscale_fmu", "--fmus", str(tmp_path), "step",
                            "--mode", "multiscale", "--amplitude", "1e-3", "--duration", "0.1",
                            "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
-    assert proc.stderr.startswith("python -m harness: ") and "build_fmu.py" in proc.stderr
+    assert proc.stderr.startswith("python -m multiscale_fmu: ") and "build_fmu.py" in proc.stderr
 
 
 EXIT_CLEANLY = textwrap.dedent("""
@@ -332,30 +329,32 @@ def test_discrete_design_option_through_the_fmu(fmu_dir):
     assert rel_err(k, np.hstack([KC, KI])[0]) < 1e-9
 
 
-def test_a_different_core_version_in_the_same_process_is_refused(fmu_dir, tmp_path):
-    """One interpreter per process: the plant FMU would get the controller FMU's maglev_core;
-    one that ships another is refused at fmi2Instantiate, naming the file (the first version
-    only warned, and then ran the other build's code)."""
+def test_fmus_whose_copies_differ_do_not_share_a_process(fmu_dir, tmp_path):
+    """One interpreter per process: the plant FMU would get the controller FMU's copy of
+    multiscale_fmu; one that ships another is refused at fmi2Instantiate, naming the file. The
+    host here has fmpy alone (no multiscale_fmu of its own): the first FMU runs its own copy."""
     odd = tmp_path / "MaglevPlant.fmu"
     with zipfile.ZipFile(fmu_dir / "MaglevPlant.fmu") as zin, zipfile.ZipFile(odd, "w") as zout:
         for item in zin.infolist():
             data = zin.read(item)
-            if item.filename == "resources/maglev_core/__init__.py":
-                data = data.replace(b'__version__ = "0.1.0"', b'__version__ = "9.9.9"')
+            if item.filename == "resources/multiscale_fmu/control/law.py":
+                data += b"\n# another release\n"
             zout.writestr(item, data)
     script = textwrap.dedent("""
         import sys
-        from harness.fmu import Fmu
-        from harness.fmu import FmuError
-        c = Fmu(sys.argv[1], "c"); c.initialize(0.0)
+        from fmpy import simulate_fmu
+        simulate_fmu(sys.argv[1], stop_time=0.001, step_size=2e-4, output_interval=2e-4)
+        first = sys.modules["multiscale_fmu"].__file__
         try:
-            Fmu(sys.argv[2], "p").initialize(0.0)
-        except FmuError as exc:
-            print(exc)
-        c.close()
+            simulate_fmu(sys.argv[2], stop_time=0.001, step_size=2e-4, output_interval=2e-4)
+            print("ACCEPTED")
+        except Exception as exc:
+            print("REFUSED", type(exc).__name__)
+        print("FIRST", first)
     """)
-    proc = subprocess.run([sys.executable, "-c", script, str(fmu_dir / "MultiscaleController.fmu"),
+    proc = subprocess.run([sys.executable, "-I", "-c", script, str(fmu_dir / "MultiscaleController.fmu"),
                            str(odd)], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-1000:]
-    assert "p: fmi2Instantiate returned NULL: " in proc.stdout
-    assert "this FMU's maglev_core/__init__.py differs from them" in proc.stdout
+    assert "REFUSED" in proc.stdout and "ACCEPTED" not in proc.stdout, proc.stdout
+    assert "/resources/multiscale_fmu/__init__.py" in proc.stdout       # the FMU's own copy ran
+    assert "this FMU's multiscale_fmu/control/law.py differs from it" in proc.stdout + proc.stderr

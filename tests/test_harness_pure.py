@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from harness import metrics, signals
+from multiscale_fmu.harness.runtime import metrics, signals
 
 
 def test_step_sequence_from_the_integer_counter():

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from harness.scenario import Scenario, segment_metrics, simulate, window_metrics
+from multiscale_fmu.harness.runtime.scenario import Scenario, segment_metrics, simulate, window_metrics
 
 pytestmark = pytest.mark.fmu
 SCENARIO = dict(mode="multiscale", duration=1.2, loads=[(0.3, 0.2), (0.9, -0.1)],
@@ -39,7 +39,7 @@ def test_an_hour_long_stream_stays_small(fmu_dir, tmp_path):
     """Ten simulated minutes at 5 kHz (3e6 steps) streamed: the process stays well under 200 MB."""
     # VmHWM, the peak RSS of this process's own memory map: ru_maxrss would also count the
     # parent's RSS at the spawn (Linux keeps the larger of the two across exec)
-    code = ("import sys; from harness.cli import main; s = main(sys.argv[1:]); "
+    code = ("import sys; from multiscale_fmu.harness.cli import main; s = main(sys.argv[1:]); "
             "print(next(int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')));"
             " sys.exit(s)")
     proc = subprocess.run([sys.executable, "-c", code, "--fmus", str(fmu_dir), "--flavour", "native",

@@ -10,8 +10,8 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from harness.fmu import Fmu, FmuError
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.runtime.fmu import Fmu, FmuError
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 NAMES = ("MultiscaleController", "MaglevPlant")
@@ -164,7 +164,7 @@ def test_fmpy_rebuilds_the_native_fmu_from_its_sources(fmu_dir, tmp_path):
 
 def test_native_fmus_in_libcosim_equal_the_harness(fmu_dir):
     pytest.importorskip("libcosimpy")
-    from harness.cosim import libcosim_loop
+    from multiscale_fmu.harness.hosts.libcosim import libcosim_loop
     lc = libcosim_loop(fmu_dir, n_steps=1500, flavour="native")
     ours = simulate(Scenario(order="jacobi", duration=0.3, flavour="native"), fmu_dir)
     for key in ("plant.x_pos", "plant.x_vel", "controller.u"):
@@ -206,7 +206,7 @@ def test_switch_time_rounds_half_up_in_both_flavours(fmu_dir):
     the 4th sample after the change, in both flavours."""
     kw = dict(mode="switching", duration=0.004, controller={"switch_time": 5e-4, "ramp_time": 0.0})
     runs = {f: simulate(Scenario(flavour=f, **kw), fmu_dir) for f in ("python", "native")}
-    from maglev_core import sample_count
+    from multiscale_fmu.control import sample_count
     assert sample_count(5e-4, 2e-4) == 3
     for res in runs.values():
         assert np.allclose(res["controller.u"], runs["python"]["controller.u"], rtol=1e-9, atol=0)

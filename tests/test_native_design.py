@@ -14,7 +14,7 @@ import control
 import numpy as np
 import pytest
 
-from maglev_core import DesignError, dlqr_pi, lqr_pi
+from multiscale_fmu.control import DesignError, dlqr_pi, lqr_pi
 from test_native_linalg import refined_gain, stabilizable
 
 NATIVE = Path(__file__).resolve().parent.parent / "fmu_src" / "native"

@@ -237,12 +237,15 @@ def _eig_bound(A):
     (unit left and right eigenvectors). Two such methods (ours and LAPACK's) differ by at most
     twice that; c = 4 covers the Hessenberg reduction and the QR sweeps of both. The bound
     follows from the method, not from one machine's rounding."""
-    w, vl, vr = sl.eig(A, left=True, right=True)
+    # LAPACK's dgeev does not prescale: work on A / 2^k (exact), then scale back
+    top = np.max(np.abs(A))
+    scale = 2.0 ** np.round(np.log2(top)) if top > 0 else 1.0
+    w, vl, vr = sl.eig(A / scale, left=True, right=True)
     vl = vl / np.linalg.norm(vl, axis=0)
     vr = vr / np.linalg.norm(vr, axis=0)
     kappa = 1.0 / np.maximum(np.abs(np.sum(vl.conj() * vr, axis=0)), 1e-300)
     n = A.shape[0]
-    return w, 2 * 4 * n * EPS * np.linalg.norm(A) * kappa
+    return w * scale, 2 * 4 * n * EPS * np.linalg.norm(A / scale) * kappa * scale
 
 
 def _match(w, A):

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 import oracle
-from harness.analysis import loops, margins, nyquist_contour, read_design
-from harness.experiments import Claim, Experiment
-from harness.paper import EXPERIMENTS, RUNS, run_paper
-from harness.plots import eng, time_scale
-from harness.report import claims
-from harness.scenario import MODES
+from multiscale_fmu.harness.studies.analysis import loops, margins, nyquist_contour, read_design
+from multiscale_fmu.harness.studies.experiment import Claim, Experiment
+from multiscale_fmu.harness.studies.paper import EXPERIMENTS, RUNS, run_paper
+from multiscale_fmu.harness.studies.plots import eng, time_scale
+from multiscale_fmu.harness.studies.report import claims
+from multiscale_fmu.harness.runtime.scenario import MODES
 
 pytestmark = pytest.mark.fmu
 
@@ -25,7 +25,7 @@ MC_PLANTS = 12
 def paper(fmu_dir, tmp_path_factory):
     """Run the whole command once, as a user would, and load its summary."""
     out = tmp_path_factory.mktemp("paper")
-    proc = subprocess.run([sys.executable, "-m", "harness", "--fmus", str(fmu_dir), "paper",
+    proc = subprocess.run([sys.executable, "-m", "multiscale_fmu", "--fmus", str(fmu_dir), "paper",
                            "--monte-carlo", str(MC_PLANTS), "--out", str(out)],
                           capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -89,7 +89,7 @@ def test_adding_an_experiment_is_adding_one_object(fmu_dir, tmp_path):
     """A new Experiment alone gives its run, its summary entry, its report row and its figure."""
     def run(ctx):
         res = ctx.sim(duration=0.02)
-        from harness.plots import plt
+        from multiscale_fmu.harness.studies.plots import plt
         fig, ax = plt.subplots()
         ax.plot(res["time"], res["loop.y"])
         ctx.save(fig, "extra_fig", {"time_s": res["time"], "y_m": res["loop.y"]})
@@ -260,8 +260,8 @@ def test_robustness_to_a_10_percent_model_error(paper):
 def test_the_monte_carlo_row_equals_single_runs_of_its_plants(paper, fmu_dir):
     """The row's percentiles are those of step runs of the same seeded plants, each simulated
     here on its own (the preset's draws: a11, a21, b2 uniform within +-20 %)."""
-    from harness.scenario import Scenario, simulate, window_metrics
-    from harness.sweep import robustness_runs
+    from multiscale_fmu.harness.runtime.scenario import Scenario, simulate, window_metrics
+    from multiscale_fmu.harness.studies.sweep import robustness_runs
 
     _, summary = paper
     mc = summary["monte_carlo"]["modes"]
@@ -286,7 +286,7 @@ def test_the_monte_carlo_row_equals_single_runs_of_its_plants(paper, fmu_dir):
 # -- beyond the paper ---------------------------------------------------------------------------
 
 def test_saturation_anti_windup_and_the_governor(paper):
-    from harness.beyond import TRAVEL, U_MAX
+    from multiscale_fmu.harness.studies.beyond import TRAVEL, U_MAX
 
     _, s = paper
     st = s["saturation"]["steps"]
@@ -311,7 +311,7 @@ def test_saturation_anti_windup_and_the_governor(paper):
         assert ms["time_saturated_s"] > 0                       # it rides the limit
         assert ms["model_peak_m"] <= ms["peak_m"] * (1 + 1e-9)  # the model is what the stage did
     # told the travel, the governor keeps the model, and so the stage, inside it
-    from harness.beyond import TOLD_TRAVEL
+    from multiscale_fmu.harness.studies.beyond import TOLD_TRAVEL
     told = st["travel"]["multiscale_told_travel"]
     assert told["time_at_stop_s"] == 0 and told["xi_peak_m_s"] < 1e-15
     assert told["peak_m"] == pytest.approx(TOLD_TRAVEL, rel=1e-9)

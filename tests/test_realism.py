@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import oracle
-from harness.scenario import Scenario, simulate
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
 
 pytestmark = pytest.mark.fmu
 FLAVOURS = ["python", "native"]
@@ -114,7 +114,7 @@ def test_the_stage_stops_at_its_travel(fmu_dir, flavour):
 
 
 def test_at_stop_is_a_boolean_output_of_both_flavours(fmu_dir):
-    from harness.fmu import Fmu
+    from multiscale_fmu.harness.runtime.fmu import Fmu
 
     for name in ("MaglevPlant", "MaglevPlantNative"):
         f = Fmu(fmu_dir / f"{name}.fmu", "p")
@@ -196,7 +196,7 @@ def test_both_flavours_agree(fmu_dir, case):
     ("plant", "gap", 0.0, "gap: the air gap must be > 0, got 0"),
 ])
 def test_bad_limits_are_refused_naming_the_parameter(fmu_dir, flavour, who, name, value, says):
-    from harness.master import RunError
+    from multiscale_fmu.harness.runtime.master import RunError
 
     with pytest.raises(RunError, match="invalid parameter") as exc:
         run(fmu_dir, flavour, mode="multiscale", amplitude=1e-3, duration=0.01, **{who: {name: value}})
@@ -205,7 +205,7 @@ def test_bad_limits_are_refused_naming_the_parameter(fmu_dir, flavour, who, name
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_a_closed_gap_is_an_error_not_a_crash(fmu_dir, flavour):
-    from harness.master import RunError
+    from multiscale_fmu.harness.runtime.master import RunError
 
     with pytest.raises(RunError, match="air gap of actuator 1 closed"):
         run(fmu_dir, flavour, mode="multiscale", amplitude=1e-3, duration=0.3,
@@ -243,8 +243,8 @@ def test_at_stop_is_recorded_by_every_loop_and_counted_in_the_metrics(fmu_dir, f
     """The master records Boolean outputs (0/1 columns): plant.at_stop is true exactly where
     the stage ended a step on a stop; the compiled loop and the Python loop give the same
     table; window metrics count the steps at the stop, also from a record of every 5th row."""
-    import harness.master as master
-    from harness.scenario import Scenario, simulate, window_metrics
+    import multiscale_fmu.harness.runtime.master as master
+    from multiscale_fmu.harness.runtime.scenario import Scenario, simulate, window_metrics
 
     kw = dict(mode="conventional", amplitude=2e-3, duration=0.1, flavour=flavour,
               controller={"u_max": 6.0, "anti_windup": 0}, plant={"u_max": 6.0})
@@ -269,7 +269,7 @@ def test_a_refused_step_keeps_nothing_of_it(fmu_dir, name):
     """An input so large that the command overflows: fmi2DoStep returns fmi2Error naming the
     command, and the state is the one before the step (found by the fuzz run: the Python
     flavour kept u = -inf, and its saved state could then not be restored)."""
-    from harness.fmu import Fmu, FmuError
+    from multiscale_fmu.harness.runtime.fmu import Fmu, FmuError
 
     f = Fmu(fmu_dir / f"{name}.fmu", "c")
     try:
@@ -305,7 +305,7 @@ def test_a_noise_input_that_is_not_finite_is_refused_at_initialization(fmu_dir, 
     """y = x + n is an output from initialization on: a NaN noise input set then is refused
     when initialization ends (and by the initial-unknowns preview), naming the input; found
     by the fuzz run (fmi2OK with y_vel = NaN)."""
-    from harness.fmu import Fmu, FmuError
+    from multiscale_fmu.harness.runtime.fmu import Fmu, FmuError
 
     f = Fmu(fmu_dir / f"{name}.fmu", "p")
     try:

@@ -13,10 +13,10 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from conftest import ROOT, SPECS
-from harness.claims import pair_claims
-from harness.fmu import Fmu
-from harness.scenario import Scenario, simulate
-from maglev_core import Interface, SpecError, load_spec
+from multiscale_fmu.harness.studies.pair_claims import pair_claims
+from multiscale_fmu.harness.runtime.fmu import Fmu
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
+from multiscale_fmu.interface import Interface, SpecError, load_spec
 
 PAIRS = ("MaglevX", "SixAxis", "FlexibleAxis")
 
@@ -154,8 +154,8 @@ def test_the_six_axis_native_gains_equal_python_control(spec_dir):
 def test_step_on_a_pair_drives_the_chosen_load_input_and_uses_the_declared_units(spec_dir, tmp_path, capsys):
     """--load-channel K puts the load on d[K]; the run's units are the modelDescription's (a
     rotation in rad, forces in N) and the metrics equal a Scenario run with load_channel = K."""
-    from harness.cli import main
-    from harness.scenario import window_metrics
+    from multiscale_fmu.harness.cli import main
+    from multiscale_fmu.harness.runtime.scenario import window_metrics
 
     argv = ["--fmus", str(spec_dir), "--pair", "SixAxis", "--flavour", "native", "step", "--mode",
             "multiscale", "--amplitude", "1e-3", "--duration", "0.2", "--channel", "4",

@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from harness.cli import main
-from harness.scenario import Scenario, simulate, window_metrics
-from harness.sweep import METRICS, read_runs
+from multiscale_fmu.harness.cli import main
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate, window_metrics
+from multiscale_fmu.harness.studies.sweep import METRICS, read_runs
 
 pytestmark = pytest.mark.fmu
 GRID = ["--mode", "multiscale", "--mode", "conventional", "--duration", "0.1",

@@ -8,8 +8,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from harness.scenario import Scenario, simulate
-from harness.ssp import NS, read_ssp, run_ssp
+from multiscale_fmu.harness.runtime.scenario import Scenario, simulate
+from multiscale_fmu.harness.hosts.ssp import NS, read_ssp, run_ssp
 
 pytestmark = pytest.mark.fmu
 SIGNALS = ("plant.x_pos", "plant.x_vel", "controller.u", "controller.xi")
@@ -22,7 +22,7 @@ def rel_err(a, b):
 @pytest.fixture(scope="module")
 def libcosim_api(fmu_dir):
     pytest.importorskip("libcosimpy")
-    from harness.cosim import libcosim_loop
+    from multiscale_fmu.harness.hosts.libcosim import libcosim_loop
     return libcosim_loop(fmu_dir, n_steps=1500)
 
 
@@ -60,7 +60,7 @@ def test_ssp_archive_structure(fmu_dir):
 
 
 def test_ssp_runs_the_same_in_libcosim_and_in_the_harness(fmu_dir, libcosim_api):
-    from harness.cosim import libcosim_ssp
+    from multiscale_fmu.harness.hosts.libcosim import libcosim_ssp
     lc_ssp = libcosim_ssp(fmu_dir / "MultiscaleLoop.ssp", n_steps=1500)
     ours = run_ssp(fmu_dir / "MultiscaleLoop.ssp", order="jacobi")
     assert len(ours.table) == 1501
@@ -78,7 +78,7 @@ def test_fmpy_ssp_loads_our_archive(fmu_dir):
 
 
 def test_cli_runs_an_ssp(fmu_dir, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "harness", "ssp", str(fmu_dir / "MultiscaleLoop.ssp"),
+    proc = subprocess.run([sys.executable, "-m", "multiscale_fmu", "ssp", str(fmu_dir / "MultiscaleLoop.ssp"),
                            "--out", str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     data = np.loadtxt(tmp_path / "result.csv", delimiter=",", skiprows=1)
@@ -89,7 +89,7 @@ def test_cli_runs_an_ssp(fmu_dir, tmp_path):
 
 def test_native_ssp_runs_in_libcosim_like_the_native_loop(fmu_dir):
     pytest.importorskip("libcosimpy")
-    from harness.cosim import libcosim_ssp
+    from multiscale_fmu.harness.hosts.libcosim import libcosim_ssp
     lc = libcosim_ssp(fmu_dir / "MultiscaleLoopNative.ssp", n_steps=1500)
     ours = simulate(Scenario(order="jacobi", duration=0.3, flavour="native"), fmu_dir)
     for key in SIGNALS[:3]:

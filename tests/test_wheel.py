@@ -5,6 +5,7 @@ import json
 import subprocess
 import sys
 import venv
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -53,5 +54,9 @@ def test_the_wheel_builds_the_fmus_and_runs_a_step_outside_the_checkout(installe
     assert 0 < metrics["overshoot_pct"] < 30 and metrics["segments"][0]["event"].startswith("setpoint 0 -> 0.0005")
     site = next((installed / "lib").glob("python3*/site-packages"))
     assert not (site / "artifacts").exists() and not (site / "run").exists()
+    # one import name of its own: no generic top-level names (harness, fmu_src) in site-packages
+    (dist,) = site.glob("multiscale_fmu-*.dist-info")
+    assert (dist / "top_level.txt").read_text().split() == ["multiscale_fmu"]
+    assert not (site / "harness").exists() and not (site / "fmu_src").exists()
     version = subprocess.run([str(tool), "--version"], capture_output=True, text=True, env=env)
-    assert version.stdout.strip() == "multiscale-fmu 0.1.0"
+    assert version.stdout.strip() == f"multiscale-fmu {metadata.version('multiscale-fmu')}"

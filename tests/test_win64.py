@@ -1,5 +1,5 @@
 """The native FMUs on Windows: the win64 DLLs that build_fmu.py cross-compiles with mingw-w64,
-run by the win64 build of harness/fmi2_host.c under wine (headless), equal the linux64 run.
+run by the win64 build of the C host (harness/hosts/fmi2_host.c) under wine (headless), equal the linux64 run.
 
 Needs Debian's gcc-mingw-w64-x86-64 and wine64 (``.ci/run`` installs them); without
 them every test here skips and says why.
@@ -16,6 +16,8 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description
+
+from multiscale_fmu.harness.hosts.chost import SOURCE as HOST_SOURCE
 
 MINGW = "x86_64-w64-mingw32-gcc"
 OBJDUMP = "x86_64-w64-mingw32-objdump"
@@ -67,7 +69,7 @@ def hosts(fmu_dir, tmp_path_factory):
     for ident in IDS:
         with zipfile.ZipFile(fmu_dir / f"{ident}.fmu") as z:
             z.extractall(root / ident)
-    flags = ["-O2", "-Wall", "-Werror", f"-I{HEADERS}", str(HERE.parent / "harness" / "fmi2_host.c")]
+    flags = ["-O2", "-Wall", "-Werror", f"-I{HEADERS}", str(HOST_SOURCE)]
     subprocess.run([MINGW, *flags, "-D__USE_MINGW_ANSI_STDIO=1", "-static-libgcc", "-s",
                     "-o", str(root / "fmi2_host.exe")], check=True)
     subprocess.run(["gcc", *flags, "-o", str(root / "fmi2_host"), "-ldl"], check=True)

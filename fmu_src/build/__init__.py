@@ -1,0 +1,122 @@
+"""Building the FMUs: ``python build_fmu.py [--native] [--spec FILE] [--out DIR]``.
+
+One module per concern: :mod:`.python_fmu` (pythonfmu and the binary shim),
+:mod:`.model_description` (completing pythonfmu's XML), :mod:`.native` (the C
+flavour, linux64 and win64), :mod:`.ssp` (the closed loop as an SSP archive),
+:mod:`.smoke` (a run in a fresh process), :mod:`.archive` (zip members with
+normal permissions). Every FMU is validated with ``fmpy.validation`` and
+smoke-run; any problem ends the build with a :class:`BuildError`.
+
+Without ``--spec`` the build makes the paper's x-axis with the first
+version's scalar names: ``MultiscaleController.fmu``, ``MaglevPlant.fmu``
+(and with ``--native`` their ``...Native.fmu``), ``MultiscaleLoop.ssp``. With
+``--spec FILE`` it makes, for the plant in the file, ``<name>Controller.fmu``,
+``<name>Plant.fmu``, ``<name>ControllerNative.fmu``, ``<name>PlantNative.fmu``
+(FMI 2.0 structured names) and ``<name>Loop.ssp``, ``<name>LoopNative.ssp``.
+"""
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+from .errors import BuildError
+
+__all__ = ["BuildError", "build", "main"]
+
+#: The paper's default experiment of the scalar FMUs' SSP archive: a 1-mm
+#: setpoint, multiscale, q_int = 1e12, 0.3 s at 5 kHz.
+PAPER_EXPERIMENT = {"controller": {"r": ("Real", 1e-3), "mode": ("Integer", 1),
+                                   "q_int": ("Real", 1e12)}}
+
+
+def _interfaces(spec_file):
+    """The (controller, plant) interfaces and the spec as read (None: the paper's scalar FMUs)."""
+    from ..interface import CONTROLLER, PLANT, Interface, load_spec
+
+    if spec_file is None:
+        return (CONTROLLER, PLANT), None
+    spec = load_spec(spec_file)
+    return (Interface.controller(spec), Interface.plant(spec)), json.loads(Path(spec_file).read_text())
+
+
+def _validate(fmu):
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(fmu))
+    if problems:
+        raise BuildError(f"{fmu.name} fails fmpy.validation: " + "; ".join(problems))
+    return fmu
+
+
+def build(out_dir, native=False, spec=None, win64=None):
+    """Build, complete, validate and smoke-run the FMUs into ``out_dir``; return the files written.
+
+    ``spec``: a spec file (JSON, :mod:`multiscale_fmu.interface.spec`); then both flavours
+    are built. ``win64``: also a win64 binary of the native FMUs (default:
+    when mingw-w64 is installed).
+    """
+    (controller, plant), raw = _interfaces(spec)
+    from ..interface.spec import loop_connections
+
+    from .docs import variable_table
+    from .native import build_native
+    from .python_fmu import build_python_fmu, compile_shim
+    from .smoke import smoke_run
+    from .ssp import write_ssp
+
+    native = native or spec is not None
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    built, pairs = [], {}
+    with tempfile.TemporaryDirectory(prefix="build_fmu_") as tmp:
+        shim = compile_shim(tmp)
+        for iface in (controller, plant):
+            fmu = _validate(build_python_fmu(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
+            built.append(fmu)
+            table = out_dir / f"{iface.model_identifier}.variables.md"
+            table.write_text(variable_table(iface))
+            built.append(table)
+            pairs.setdefault("", {})[iface.kind] = fmu
+        if native:
+            for iface in (controller, plant):
+                fmu = _validate(build_native(iface, pairs[""][iface.kind], out_dir, tmp, win64=win64))
+                built.append(fmu)
+                pairs.setdefault("Native", {})[iface.kind] = fmu
+
+    # Smoke runs: a setpoint for the controller, a force for the plant
+    first = lambda iface, key: iface.variables[iface.vrs(key)[0]].name  # noqa: E731
+    for suffix, fmus in pairs.items():
+        smoke_run(fmus["controller"], {first(controller, "r"): 1e-3})
+        smoke_run(fmus["plant"], {first(plant, "u"): 1.0})
+
+    # The closed loop as SSP archives
+    links = loop_connections(controller.variables, plant.variables)
+    name = "MultiscaleLoop" if spec is None else f"{controller.spec.name}Loop"
+    parameters = PAPER_EXPERIMENT if spec is None else {"controller": {
+        controller.variables[vr].name: ("Real", float(v))
+        for vr, v in zip(controller.vrs("r"), controller.spec.setpoint)}}
+    for suffix, fmus in pairs.items():
+        built.append(write_ssp(out_dir / f"{name}{suffix}.ssp", name, dict(fmus), links, parameters))
+    return built
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="build_fmu.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="artifacts", help="output folder (default: ./artifacts)")
+    parser.add_argument("--native", action="store_true",
+                        help="also build the native C FMUs (no Python needed; they design when "
+                             "initialization ends)")
+    parser.add_argument("--spec", help="a plant spec (JSON): build its controller and plant, both flavours")
+    args = parser.parse_args(argv)
+    try:
+        for fmu in build(args.out, native=args.native, spec=args.spec):
+            print(f"built {fmu}")
+    except BuildError as exc:
+        print(f"build_fmu: {exc}", file=sys.stderr)
+        return 1
+    except ValueError as exc:              # a bad spec (SpecError)
+        print(f"build_fmu: {exc}", file=sys.stderr)
+        return 2
+    return 0

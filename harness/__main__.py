@@ -1,8 +1,0 @@
-"""``python -m harness COMMAND``: the command line of :mod:`harness.cli`."""
-
-import sys
-
-from .cli import main
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,281 @@
+"""The closed loop of the paper's Fig. 1 as a co-simulation of a controller FMU and a plant FMU.
+
+Connections by name (:mod:`harness.loop`): ``plant.y_pos -> controller.y_pos``
+... (scalar interface) or ``plant.y[j] -> controller.y[j]``, ``controller.u[k]
+-> plant.u[k]`` (a spec pair). Signals: the setpoints ``controller.r`` (or
+``r[i]``), the loads ``plant.d`` (or ``d[k]``) and the measurement noise
+``plant.n_pos``, ``plant.n_vel`` (or ``n[j]``). The noise set before step k is
+the sample that belongs to the end of the step, ``n(t_{k+1})``; ``n(t_0)`` is
+the start value, so that ``y(t_k) = x(t_k) + n(t_k)`` for every k.
+
+The result table gets three derived columns for the stepped channel:
+``loop.r`` (its setpoint), ``loop.y`` (its true tracked output ``C' x``) and
+``loop.u`` (the command with the largest peak).
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...control.law import MODE_TABLE
+
+from . import signals as sig
+from .fmu import Fmu, model_description
+from .loop import loop_signals
+from .master import run
+from .metrics import load_metrics, step_metrics
+
+__all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_metrics",
+           "segment_metrics", "MODES", "FLAVOURS"]
+
+#: Rows a streamed run keeps in memory for its figure.
+PREVIEW = 5000
+#: Communication step of the paper's DSP: 5 kHz.
+H = 2e-4
+
+#: Mode names (the command line's) -> the controller's ``mode``, from the control core's table.
+MODES = {name: value for value, (name, _, _) in MODE_TABLE.items()}
+LABELS = {name: label for _, (name, label, _) in MODE_TABLE.items()}
+FLAVOURS = {"python": "", "native": "Native"}
+#: The command that builds the FMUs in this install (the CLI sets it): named when one is missing.
+BUILD_COMMAND = "python build_fmu.py"
+#: The FMUs of the first version's scalar interface (the paper's x-axis).
+SCALAR_PAIR = ("MultiscaleController", "MaglevPlant")
+
+
+@dataclass
+class Scenario:
+    """A setpoint step with optional load steps and measurement noise.
+
+    The setpoint of tracked output ``channel`` (1-based) steps from 0 to
+    ``amplitude`` at ``step_time``; ``setpoints`` are further ``(time, value)``
+    changes of it (a step sequence). ``loads`` are ``(time, value)`` steps on
+    load input ``load_channel``; noise is white Gaussian, seeded:
+    ``noise_pos``, ``noise_vel`` on the first two measured states, ``noise``
+    ``{state index (1-based): sigma}`` on any; ``band_load`` adds seeded
+    band-limited random load ``(sigma, cutoff_hz)``. ``pair``: the spec name
+    of a structured pair (``<pair>Controller.fmu``, ``<pair>Plant.fmu``);
+    None for the paper's scalar FMUs. ``q_int`` is set on the scalar
+    controller only (a spec controller has ``Q[a,b]``: use ``controller``).
+    """
+
+    mode: str = "multiscale"
+    amplitude: float = 1e-3
+    duration: float = 0.3
+    step_time: float = 0.0
+    q_int: float = 1e12
+    order: str = "gauss-seidel"
+    noise_pos: float = 0.0
+    noise_vel: float = 0.0
+    noise: dict = field(default_factory=dict)
+    loads: list = field(default_factory=list)
+    setpoints: list = field(default_factory=list)
+    band_load: tuple = None
+    seed: int = 0
+    h: float = H
+    controller: dict = field(default_factory=dict)
+    plant: dict = field(default_factory=dict)
+    flavour: str = "python"
+    pair: str = None
+    channel: int = 1
+    load_channel: int = 1
+    controller_fmu: str = None      # another controller FMU with a compatible interface
+    plant_fmu: str = None           # another plant FMU
+
+    @property
+    def n_steps(self):
+        """Steps covering [0, duration]: one row per t_k, t_N = duration."""
+        return int(round(self.duration / self.h)) + 1
+
+    def label(self):
+        name = LABELS.get(self.mode, self.mode)
+        return name if self.pair else f"{name} (q_int = {self.q_int:g})"
+
+
+def fmu_paths(fmu_dir, flavour="python", pair=None):
+    """Paths of a pair's controller and plant FMU in ``fmu_dir``: ``{"controller": ..., "plant": ...}``.
+
+    ``python``: the pythonfmu FMUs; ``native``: the C FMUs. ``pair``: a spec
+    name (``build_fmu.py --spec``), or None for the paper's scalar FMUs.
+    """
+    if flavour not in FLAVOURS:
+        raise ValueError(f"flavour must be one of {sorted(FLAVOURS)}, got {flavour!r}")
+    fmu_dir = Path(fmu_dir)
+    suffix = FLAVOURS[flavour]
+    names = SCALAR_PAIR if pair is None else (f"{pair}Controller", f"{pair}Plant")
+    paths = {kind: fmu_dir / f"{name}{suffix}.fmu" for kind, name in zip(("controller", "plant"), names)}
+    for path in paths.values():
+        if not path.is_file():
+            if pair is None:
+                hint = BUILD_COMMAND + (" --native" if suffix else "")
+            else:
+                hint = f"{BUILD_COMMAND} --spec <the spec file of {pair}>"
+            raise FileNotFoundError(f"{path} not found: run `{hint}` first")
+    return paths
+
+
+def scenario_paths(sc, fmu_dir):
+    """The scenario's two FMUs: its own files if given, else the pair's in ``fmu_dir``."""
+    if sc.controller_fmu and sc.plant_fmu:
+        return {"controller": Path(sc.controller_fmu), "plant": Path(sc.plant_fmu)}
+    paths = fmu_paths(fmu_dir, sc.flavour, sc.pair)
+    if sc.controller_fmu:
+        paths["controller"] = Path(sc.controller_fmu)
+    if sc.plant_fmu:
+        paths["plant"] = Path(sc.plant_fmu)
+    return paths
+
+
+def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
+    """Run the scenario; return :class:`harness.master.Result` (raises RunError).
+
+    ``every``: keep every K-th communication point (and the last); ``stream``:
+    write the kept rows to this CSV file instead of keeping them (the table
+    then holds a preview of at most about PREVIEW rows). Either way the signals
+    are drawn chunk by chunk and ``step``'s metrics are computed on every row
+    as the run goes (``result.metrics``), so a long run's memory stays small
+    and its metrics are those of the whole record.
+    """
+    if sc.mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
+    paths = scenario_paths(sc, fmu_dir)
+    n = sc.n_steps
+    start = {"mode": MODES[sc.mode]}
+    if any(v.name == "q_int" for v in model_description(paths["controller"]).modelVariables):
+        start["q_int"] = sc.q_int
+    controller = Fmu(paths["controller"], "controller", dict(start, **sc.controller))
+    plant = Fmu(paths["plant"], "plant", dict(sc.plant))
+    loop = loop_signals(controller.md, plant.md)
+    for what, index, names in (("channel", sc.channel, loop.setpoints),
+                               ("load_channel", sc.load_channel, loop.loads)):
+        if not 1 <= index <= len(names):
+            raise ValueError(f"{what} must lie in 1..{len(names)}, got {index}")
+
+    # the signals, drawn chunk by chunk (the same samples as signals' array functions)
+    d = sig.Piecewise(sc.h, sc.loads, add=True)
+    if sc.band_load:
+        sigma, cutoff = sc.band_load
+        d = sig.SumSource(d, sig.BandSource(sc.h, sigma, cutoff, sc.seed, channel=2))
+    sigmas = dict(sc.noise)
+    sigmas.setdefault(1, sc.noise_pos)
+    sigmas.setdefault(2, sc.noise_vel)
+    signals = {("controller", loop.setpoints[sc.channel - 1]):
+               sig.Piecewise(sc.h, [(sc.step_time, sc.amplitude)] + list(sc.setpoints)),
+               ("plant", loop.loads[sc.load_channel - 1]): d}
+    start_plant = {}
+    for j, name in enumerate(loop.noises):
+        if sigmas.get(j + 1, 0.0):
+            noise = sig.WhiteSource(sigmas[j + 1], sc.seed, channel=j if j < 2 else j + 1)
+            start_plant[name] = float(noise.take(1)[0])        # n(t_0); the inputs: n(t_(k+1))
+            signals[("plant", name)] = noise
+        elif not loop.structured:                               # the scalar loop records both
+            signals[("plant", name)] = sig.Piecewise(sc.h, [])
+    observers = []
+    long_run = every > 1 or stream is not None
+    if long_run:
+        from .streaming import StreamingMetrics
+
+        names = [f"{inst}.{v}" for inst, vs in (("controller", _inputs_outputs(controller, loop, signals, "controller")),
+                                                ("plant", _inputs_outputs(plant, loop, signals, "plant")))
+                 for v in vs]
+        observers.append(StreamingMetrics(sc, loop, names, n, _Cp(loop, sc)))
+    result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
+                 start_values={"plant": start_plant}, progress=progress, every=every, stream=stream,
+                 observers=observers, preview=PREVIEW if stream is not None else 0)
+    result = _with_loop_columns(result, loop, sc)
+    if observers:
+        result.metrics = observers[0]
+    return result
+
+
+def _inputs_outputs(fmu, loop, signals, inst):
+    """The record's columns of one FMU, as the master orders them: inputs, then Real outputs,
+    then Boolean outputs."""
+    inputs = [c.dst_var for c in loop.connections if c.dst == inst]
+    inputs += [var for (i, var) in signals if i == inst and var not in inputs]
+    outputs = [v.name for kind in ("Real", "Boolean") for v in fmu.md.modelVariables
+               if v.causality == "output" and v.type == kind]
+    return inputs + outputs
+
+
+def _Cp(loop, sc):
+    """The tracked outputs of the scenario's controller (its Cp parameters may be set)."""
+    Cp = loop.Cp.copy()
+    for (i, j), _ in np.ndenumerate(Cp):
+        Cp[i, j] = sc.controller.get(f"Cp[{i + 1},{j + 1}]", Cp[i, j])
+    return Cp
+
+
+def _with_loop_columns(result, loop, sc):
+    table = result.table
+    u = [table[f"plant.{c}"] for c in loop.commands]
+    peak = int(np.argmax([np.max(np.abs(x)) if len(x) else 0.0 for x in u]))
+    extra = {"loop.r": table[f"controller.{loop.setpoints[sc.channel - 1]}"],
+             "loop.y": loop.tracked(table, sc.channel, _Cp(loop, sc)) * np.ones(len(table)),
+             "loop.u": u[peak]}
+    out = np.empty(len(table), dtype=table.dtype.descr + [(name, "f8") for name in extra])
+    for name in table.dtype.names:
+        out[name] = table[name]
+    for name, values in extra.items():
+        out[name] = values
+    result.table = out
+    result.loop = loop
+    result.units = {"y": loop.unit(loop.setpoints[sc.channel - 1]), "u": loop.unit(loop.commands[peak]),
+                    "d": loop.unit(loop.loads[sc.load_channel - 1])}
+    result.names = {"y": loop.setpoints[sc.channel - 1].replace("r", "y", 1) if loop.structured else "y",
+                    "u": loop.commands[peak], "d": loop.loads[sc.load_channel - 1]}
+    return result
+
+
+def window_metrics(sc, result):
+    """Step metrics of the stepped output over [step_time, first load or setpoint change) and
+    load metrics after each load (``load<i>_...``); all segments in ``segment_metrics``."""
+    if getattr(result, "metrics", None) is not None:        # a long run: computed as it went
+        return result.metrics.window_metrics()
+    t = result["time"]
+    y = result["loop.y"]
+    u = result["loop.u"]
+    end = min([at for at, _ in sc.loads + sc.setpoints] + [t[-1] + sc.h])
+    win = t < end - 1e-12
+    out = step_metrics(t[win], y[win], u[win], y0=y[0], target=sc.amplitude, t_step=sc.step_time)
+    for i, (at, value, lm) in enumerate(_load_windows(sc, result)):
+        out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
+    if "plant.at_stop" in result.columns:   # the plant's Boolean output: steps ended at a stop
+        out["time_at_stop_s"] = float(np.count_nonzero(result["plant.at_stop"][1:]) * sc.h)
+    return out
+
+
+def _events(sc):
+    return sorted([at for at, _ in sc.loads] + [at for at, _ in sc.setpoints] + [sc.step_time])
+
+
+def _load_windows(sc, result):
+    t, y, r = result["time"], result["loop.y"], result["loop.r"]
+    events = _events(sc)
+    for at, value in sorted(sc.loads):
+        nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
+        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
+        yield at, value, load_metrics(t[w], y[w], r[w][0], at)
+
+
+def segment_metrics(sc, result):
+    """One row per event: each setpoint change (step metrics from the previous setpoint to the
+    new one, up to the next event) and each load (load metrics). ``[(label, metrics)]``."""
+    if getattr(result, "metrics", None) is not None:
+        return result.metrics.segment_metrics()
+    t, y, u = result["time"], result["loop.y"], result["loop.u"]
+    rows = []
+    changes = [(sc.step_time, sc.amplitude)] + sorted(sc.setpoints)
+    previous = 0.0
+    events = _events(sc)
+    for at, target in changes:
+        nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
+        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
+        if target != previous and np.count_nonzero(w) > 1:
+            rows.append((f"setpoint {previous:g} -> {target:g} at {at:g} s",
+                         step_metrics(t[w], y[w], u[w], y0=previous, target=target, t_step=at)))
+        previous = target
+    for at, value, lm in _load_windows(sc, result):
+        rows.append((f"load {value:g} at {at:g} s", lm))
+    return rows

@@ -1,0 +1,396 @@
+"""Many co-simulations of the FMUs on Dask: ``python -m harness sweep``.
+
+A sweep is a list of runs, each a ``step`` scenario (mode, setpoint, loads,
+noise) with some FMU parameters changed:
+
+* ``--vary INSTANCE.NAME=V1,V2,...``: a grid, the runs are the product of all
+  ``--vary`` options (a value ``x0.9`` is 0.9 times the parameter's start value);
+* ``--monte-carlo N --spread INSTANCE.NAME=10%`` (uniform within +-10 % of the
+  start value) or ``=normal:5%`` (normal, sigma 5 %), seeded by ``--seed``:
+  N draws, each with its own noise seed;
+* every run for every ``--mode``.
+
+Each run is one task on a Dask cluster: a LocalCluster on this machine
+(``--workers N``, default the number of cores) or an existing one
+(``--scheduler ADDRESS``). A run computes exactly what ``step`` computes with
+the same parameters (:func:`run_one` builds the same Scenario and calls the
+same functions), and its row of ``DIR/runs.csv``: its parameters, the metrics
+of ``step``, a status (``ok``, ``unstable``, ``failed: <reason>``) and its wall
+time. Rows are appended as runs finish; a rerun into the same folder skips the
+runs already there (by their key). A failed run is recorded, never fatal.
+
+``unstable``: an FMU refused a step because a state or the command became
+non-finite, or the tracked output is farther than half the step from the
+setpoint over the last 10 % of the run (diverging, or oscillating without end).
+"""
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RunSpec", "grid_runs", "monte_carlo_runs", "run_one", "run_batch", "run_sweep", "robustness_runs",
+           "METRICS", "read_runs"]
+
+METRICS = ("overshoot_pct", "rise_time_s", "settling_time_s", "steady_state_error_m", "u_peak")
+LOAD_METRICS = ("peak_deviation_m", "iae_m_s", "recovery_time_s")
+
+
+@dataclass
+class RunSpec:
+    """One run: a scenario (the keyword arguments of :class:`harness.scenario.Scenario`, JSON-able)
+    and what it is in the sweep (the varied parameters, by ``instance.name``)."""
+
+    scenario: dict
+    varied: dict = field(default_factory=dict)
+
+    @property
+    def key(self):
+        text = json.dumps(self.scenario, sort_keys=True)
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def _value(base, text, where):
+    """``1.5`` or ``x0.9`` (relative to ``base``)."""
+    try:
+        if text.startswith("x"):
+            return float(base) * float(text[1:])
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{where}: expected a number or xFACTOR, got {text!r}") from None
+
+
+def _with(scenario, params):
+    out = json.loads(json.dumps(scenario))
+    for target, value in params.items():
+        inst, name = target.split(".", 1)
+        out.setdefault(inst, {})[name] = value
+    return out
+
+
+def grid_runs(scenario, modes, vary, starts):
+    """The product of the ``vary`` lists ``{"controller.q_int": ["1e8", "x10"]}`` for each mode.
+
+    ``starts``: the parameters' start values by ``instance.name`` (for ``xFACTOR``).
+    """
+    names = list(vary)
+    values = [[_value(starts[n], v, f"--vary {n}") for v in vary[n]] for n in names]
+    runs = []
+    for mode in modes:
+        for combo in itertools.product(*values) if names else [()]:
+            params = dict(zip(names, combo))
+            runs.append(RunSpec(_with(dict(scenario, mode=mode), params), params))
+    return runs
+
+
+def monte_carlo_runs(scenario, modes, spread, starts, n, seed):
+    """``n`` seeded draws of the ``spread`` parameters ``{"plant.a21": ("uniform", 0.1)}``, each
+    with its own noise seed; the same draws for every mode."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    draws = []
+    for i in range(n):
+        params = {}
+        for name, (kind, width) in spread.items():
+            factor = (1.0 + rng.uniform(-width, width)) if kind == "uniform" else (1.0 + width * rng.standard_normal())
+            params[name] = float(starts[name]) * factor
+        draws.append((params, int(seed) * 1_000_003 + i))
+    return [RunSpec(_with(dict(scenario, mode=mode, seed=noise_seed), params), dict(params, seed=noise_seed))
+            for mode in modes for params, noise_seed in draws]
+
+
+def robustness_runs(n=10_000, seed=0, flavour="python"):
+    """The preset: n plants with a11, a21 and b2 each within +-20 % (uniform) and a noise seed
+    each, for modes 0-3: a 1-mm step held 0.3 s, 2.5 nm position noise."""
+    from ..runtime.scenario import MODES
+
+    from ...interface.parameters import PLANT_DEFAULTS
+
+    scenario = dict(amplitude=1e-3, duration=0.3, noise_pos=2.5e-9, flavour=flavour)
+    spread = {f"plant.{p}": ("uniform", 0.2) for p in ("a11", "a21", "b2")}
+    starts = {f"plant.{k}": v for k, v in PLANT_DEFAULTS.items()}
+    return monte_carlo_runs(scenario, list(MODES), spread, starts, n, seed)
+
+
+def _classify(result, sc):
+    """'ok' or 'unstable' (see the module docstring) for a finished run."""
+    y, r = result["loop.y"], result["loop.r"]
+    tail = max(1, len(y) // 10)
+    error = np.abs(y[-tail:] - r[-tail:])
+    if not np.all(np.isfinite(error)) or np.max(error) > 0.5 * abs(sc.amplitude):
+        return "unstable"
+    return "ok"
+
+
+def run_one(spec, fmu_dir):
+    """One run, as ``step`` does it: its row (parameters, metrics, status, wall time)."""
+    from ..runtime.master import RunError
+    from ..runtime.scenario import Scenario, simulate, window_metrics
+
+    t0 = time.perf_counter()
+    row = {"key": spec.key, "mode": spec.scenario.get("mode")}
+    row.update({k: v for k, v in spec.varied.items()})
+    try:
+        kw = dict(spec.scenario)
+        kw["loads"] = [tuple(x) for x in kw.get("loads", [])]
+        kw["setpoints"] = [tuple(x) for x in kw.get("setpoints", [])]
+        if kw.get("band_load") is not None:
+            kw["band_load"] = tuple(kw["band_load"])
+        if "noise" in kw:
+            kw["noise"] = {int(k): v for k, v in kw["noise"].items()}
+        sc = Scenario(**kw)
+        result = simulate(sc, fmu_dir)
+        row.update(window_metrics(sc, result))
+        row["status"] = _classify(result, sc)
+    except RunError as exc:
+        text = str(exc)
+        row["status"] = ("unstable" if "is not finite" in text else
+                         "failed: " + text.replace("\n", " ")[:300])
+    except Exception as exc:  # noqa: BLE001 (a failed run is recorded, never fatal)
+        row["status"] = f"failed: {type(exc).__name__}: {exc}".replace("\n", " ")[:300]
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def run_batch(specs, fmu_dir):
+    """Several runs in one task (fewer, longer tasks: less work for the scheduler)."""
+    return [run_one(spec, fmu_dir) for spec in specs]
+
+
+def batches(specs, workers):
+    """Specs in batches: about 8 tasks per worker, at most 16 runs each."""
+    size = max(1, min(16, len(specs) // (8 * max(1, workers))))
+    return [specs[i:i + size] for i in range(0, len(specs), size)]
+
+
+def read_runs(path):
+    """The rows of a runs.csv (numbers as floats, NaN for empty)."""
+    if not Path(path).is_file():
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for k, v in row.items():
+            if k in ("key", "mode", "status"):
+                continue
+            try:
+                row[k] = float(v) if v != "" else float("nan")
+            except ValueError:
+                pass
+    return rows
+
+
+class _Writer:
+    """runs.csv, appended row by row; the header fixed by the first row (a sweep's columns)."""
+
+    def __init__(self, path, columns):
+        self.path, self.columns = Path(path), columns
+        new = not self.path.is_file()
+        if not new:
+            with open(self.path, newline="") as f:
+                header = next(csv.reader(f), None)
+            if header and header != columns:
+                raise ValueError(f"{self.path}: written by a different sweep (its columns differ); "
+                                 "use another --out")
+            new = not header
+        self.file = open(self.path, "a", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=columns, extrasaction="ignore")
+        if new:
+            self.writer.writeheader()
+
+    def write(self, row):
+        clean = {k: ("" if isinstance(v, float) and not math.isfinite(v) else
+                     (f"{v:.17g}" if isinstance(v, float) else v)) for k, v in row.items()}
+        self.writer.writerow(clean)
+        self.file.flush()
+
+    def close(self):
+        self.file.close()
+
+
+def columns_of(specs, loads):
+    varied = []
+    for s in specs:
+        for k in s.varied:
+            if k not in varied:
+                varied.append(k)
+    load_cols = [f"load{i + 1}_{m}" for i in range(loads) for m in LOAD_METRICS]
+    return ["key", "mode"] + varied + list(METRICS) + load_cols + ["status", "wall_s"]
+
+
+def _progress(done, total, failed, started, stream=sys.stderr):
+    elapsed = time.perf_counter() - started
+    eta = elapsed / done * (total - done) if done else float("nan")
+    bar = "#" * int(25 * done / max(total, 1))
+    text = f"\r  sweep [{bar:<25}] {done}/{total} runs, {failed} failed"
+    if math.isfinite(eta):
+        text += f", {int(eta // 60)}m{int(eta % 60):02d}s left"
+    stream.write(text + " ")
+    stream.flush()
+
+
+def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
+    """Run the specs on Dask into ``out/runs.csv`` (skipping those already there); return all rows.
+
+    ``scheduler``: the address of an existing cluster; else a LocalCluster of
+    ``workers`` processes (default: the number of cores), one thread each.
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "runs.csv"
+    done = {row["key"] for row in read_runs(path)}
+    todo = [s for s in specs if s.key not in done]
+    loads = max((len(s.scenario.get("loads", [])) for s in specs), default=0)
+    writer = _Writer(path, columns_of(specs, loads))
+    fmu_dir = str(Path(fmu_dir).resolve())
+    cluster = None
+    try:
+        if todo:
+            if scheduler:
+                client = Client(scheduler)
+            else:
+                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
+                client = Client(cluster)
+            try:
+                # a window of tasks in flight, topped up as they finish: the scheduler never
+                # holds the whole sweep, and rows are written as they come
+                n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
+                pending = iter(batches(todo, n_workers))
+                running = as_completed([client.submit(run_batch, batch, fmu_dir, pure=False)
+                                        for batch in itertools.islice(pending, 4 * n_workers)])
+                started, count, failed = time.perf_counter(), 0, 0
+                for future in running:
+                    for row in future.result():
+                        writer.write(row)
+                        count += 1
+                        failed += row["status"].startswith("failed")
+                    batch = next(pending, None)
+                    if batch is not None:
+                        running.add(client.submit(run_batch, batch, fmu_dir, pure=False))
+                    if progress:
+                        _progress(count, len(todo), failed, started)
+                if progress:
+                    sys.stderr.write("\n")
+            finally:
+                client.close()
+    finally:
+        writer.close()
+        if cluster is not None:
+            cluster.close()
+    return read_runs(path)
+
+
+def percentiles(rows, metric, mode):
+    """(50, 90, 99, max) of a metric over a mode's stable runs, and the fraction unstable."""
+    mine = [r for r in rows if r["mode"] == mode]
+    values = np.array([r[metric] for r in mine if r["status"] == "ok"], dtype=float)
+    values = values[np.isfinite(values)]
+    unstable = sum(r["status"] == "unstable" for r in mine) / max(len(mine), 1)
+    if values.size == 0:
+        return [float("nan")] * 4, unstable
+    return [float(np.percentile(values, q)) for q in (50, 90, 99)] + [float(values.max())], unstable
+
+
+def summary_table(rows):
+    """Markdown: per mode the runs, the fraction unstable, and percentiles of overshoot and settling."""
+    modes = [m for m in ("conventional", "multiscale", "switching", "reset") if any(r["mode"] == m for r in rows)]
+    lines = ["| mode | runs | unstable | failed | overshoot % p50 / p90 / p99 / max | settling ms p50 / p90 / p99 / max |",
+             "|---|---|---|---|---|---|"]
+    for mode in modes:
+        n = sum(r["mode"] == mode for r in rows)
+        failed = sum(r["mode"] == mode and r["status"].startswith("failed") for r in rows)
+        ov, unstable = percentiles(rows, "overshoot_pct", mode)
+        st, _ = percentiles(rows, "settling_time_s", mode)
+        lines.append(f"| {mode} | {n} | {unstable * 100:.2f} % | {failed} | "
+                     + " / ".join(f"{v:.2f}" for v in ov) + " | "
+                     + " / ".join(f"{v * 1e3:.1f}" for v in st) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def figures(out, rows, varied, grid=None):
+    """Histograms per metric and mode, metric against each varied parameter, and for a
+    two-parameter grid the stable region and the overshoot per mode. PNG + the CSV drawn."""
+    from ..runtime.files import write_columns
+    from .plots import plt
+
+    out = Path(out)
+    modes = [m for m in ("conventional", "multiscale", "switching", "reset") if any(r["mode"] == m for r in rows)]
+    ok = [r for r in rows if r["status"] == "ok"]
+    for metric in METRICS:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for mode in modes:
+            v = np.array([r[metric] for r in ok if r["mode"] == mode], dtype=float)
+            v = v[np.isfinite(v)]
+            if v.size:
+                ax.hist(v, bins=40, histtype="step", lw=1.4, label=f"{mode} ({v.size} stable runs)")
+        ax.set_xlabel(metric)
+        ax.set_ylabel("runs")
+        ax.set_title(f"{metric}: distribution over the sweep, per mode", fontsize=10)
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / f"hist_{metric}.png", dpi=110)
+        plt.close(fig)
+    for name in varied:
+        if name == "seed":
+            continue
+        for metric in ("overshoot_pct", "settling_time_s"):
+            fig, ax = plt.subplots(figsize=(7, 4))
+            for mode in modes:
+                pts = [(r[name], r[metric]) for r in ok if r["mode"] == mode and name in r]
+                if pts:
+                    x, y = np.array(pts, dtype=float).T
+                    ax.plot(x, y, ".", ms=3, alpha=0.6, label=mode)
+            ax.set_xlabel(name)
+            ax.set_ylabel(metric)
+            ax.set_title(f"{metric} against {name} (stable runs)", fontsize=10)
+            ax.grid(True, alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=8, markerscale=3)
+            fig.tight_layout()
+            fig.savefig(out / f"{metric}_vs_{name}.png", dpi=110)
+            plt.close(fig)
+    if grid and len(grid) == 2:
+        a, b = grid
+        xs = sorted({r[a] for r in rows if a in r})
+        ys = sorted({r[b] for r in rows if b in r})
+        fig, axes = plt.subplots(2, len(modes), figsize=(3.6 * len(modes), 6.4), squeeze=False)
+        cols = {"a": [], "b": [], "mode": [], "stable": [], "overshoot_pct": []}
+        for j, mode in enumerate(modes):
+            S = np.full((len(ys), len(xs)), np.nan)
+            O = np.full((len(ys), len(xs)), np.nan)
+            for r in rows:
+                if r["mode"] != mode:
+                    continue
+                iy, ix = ys.index(r[b]), xs.index(r[a])
+                S[iy, ix] = 1.0 if r["status"] == "ok" else 0.0
+                O[iy, ix] = r["overshoot_pct"] if r["status"] == "ok" else np.nan
+                cols["a"].append(r[a]); cols["b"].append(r[b]); cols["mode"].append(list(modes).index(mode))
+                cols["stable"].append(S[iy, ix]); cols["overshoot_pct"].append(O[iy, ix])
+            ext = dict(origin="lower", aspect="auto")
+            axes[0, j].imshow(S, cmap="RdYlGn", vmin=0, vmax=1, **ext)
+            im = axes[1, j].imshow(O, cmap="viridis", **ext)
+            fig.colorbar(im, ax=axes[1, j], label="overshoot %")
+            for ax in axes[:, j]:
+                ax.set_xticks(range(len(xs)), [f"{x:.3g}" for x in xs], rotation=45, fontsize=7)
+                ax.set_yticks(range(len(ys)), [f"{y:.3g}" for y in ys], fontsize=7)
+                ax.set_xlabel(a, fontsize=8)
+            axes[0, j].set_title(f"{mode}: stable (green)", fontsize=9)
+            axes[1, j].set_title(f"{mode}: overshoot", fontsize=9)
+            axes[0, j].set_ylabel(b, fontsize=8)
+            axes[1, j].set_ylabel(b, fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "grid_map.png", dpi=110)
+        plt.close(fig)
+        write_columns(out / "grid_map.csv", {k: np.array(v, dtype=float) for k, v in cols.items()})
