@@ -1,12 +1,12 @@
 """Build, complete and validate the FMUs: ``python build_fmu.py [--native] [--spec FILE] [--out DIR]``.
 
-A thin command over :mod:`multiscale_fmu.build` (the same as ``multiscale-fmu build``), for
-the checkout after ``pip install -e .``.
+The command line's ``build`` (``multiscale-fmu build``), for the checkout after
+``pip install -e .``.
 """
 
 import sys
 
-from multiscale_fmu.build import main
+from multiscale_fmu.harness.cli import main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["build", *sys.argv[1:]], prog="build_fmu.py"))

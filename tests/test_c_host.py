@@ -1,4 +1,4 @@
-"""Both FMUs in a C importer (harness/fmi2_host.c) in a process with no Python in it."""
+"""Both FMUs in a C importer (harness/hosts/fmi2_host.c) in a process with no Python in it."""
 
 import shutil
 import subprocess
@@ -15,13 +15,13 @@ pytestmark = [pytest.mark.fmu,
 
 
 def check_against_fmpy(rows, fmu_dir, flavour, n=1500):
-    assert rows.shape == (n, 5)
+    assert rows.shape == (n + 1, 5)
     ours = simulate(Scenario(order="gauss-seidel", duration=n * 2e-4, flavour=flavour), fmu_dir)
-    # the host prints after step k, at t_(k+1): our row k + 1
-    assert np.allclose(rows[:, 0], ours["time"][1:n + 1], rtol=0, atol=1e-15)
+    # the host prints after initialization, then after step k, at t_(k+1): our rows 0..n
+    assert np.allclose(rows[:, 0], ours["time"][:n + 1], rtol=0, atol=1e-15)
     for col, key in ((1, "plant.x_pos"), (2, "plant.x_vel"), (3, "controller.u"),
                      (4, "controller.xi")):
-        ref = ours[key][1:n + 1]
+        ref = ours[key][:n + 1]
         scale = np.max(np.abs(ref)) if key != "controller.xi" else 1.0
         assert np.max(np.abs(rows[:, col] - ref)) <= 1e-12 * scale, key
 
@@ -40,9 +40,9 @@ def test_c_host_with_step_sizes_that_differ_in_their_last_bits(fmu_dir, flavour)
     is given, so the result equals the fixed-step run to rounding; every 100th row printed."""
     proc, rows, _ = run_host(fmu_dir, flavour, every=100, steps="diff")
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert rows.shape == (15, 5)
+    assert rows.shape == (16, 5)                      # t = 0, then every 100th step
     _, full, _ = run_host(fmu_dir, flavour)
-    assert np.allclose(rows[:, 1:], full[99::100, 1:], rtol=1e-10, atol=1e-18)
+    assert np.allclose(rows[:, 1:], full[::100, 1:], rtol=1e-10, atol=1e-18)
     assert len(set(np.diff((np.arange(1501) * 2e-4)))) > 1      # the steps do differ
 
 

@@ -47,7 +47,7 @@ def run(capsys, argv):
     (STEP + ["--out", "{tmp}/o", "--param", "controller.mode=two"], "expected a Integer"),
     (STEP + ["--out", "{tmp}/o", "--plant", "{tmp}/truncated.fmu"], "argument --plant: .*not an FMU"),
     (STEP + ["--out", "{tmp}/o", "--controller", "{fmus}/MaglevPlant.fmu"], "do not make the loop"),
-    (STEP + ["--out", "{tmp}/o", "--fmus", "{tmp}/nowhere"], "not found: run `python build_fmu.py` first"),
+    (STEP + ["--out", "{tmp}/o", "--fmus", "{tmp}/nowhere"], "not found: run `python -m multiscale_fmu build` first"),
     (["step", "--mode", "fast", "--amplitude", "1", "--duration", "1", "--out", "{tmp}/o"], "argument --mode: invalid choice"),
     (["paper", "--only", "fig7", "--out", "{tmp}/o"], "argument --only: unknown experiment"),
     (["ssp", "{tmp}/truncated.ssp"], "argument file: .*not an SSP archive"),

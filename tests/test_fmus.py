@@ -268,7 +268,8 @@ def test_cli_missing_fmus_is_one_line_naming_the_build_command(tmp_path):
                            "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0
-    assert proc.stderr.startswith("python -m multiscale_fmu: ") and "build_fmu.py" in proc.stderr
+    assert proc.stderr.startswith("python -m multiscale_fmu: ")
+    assert "run `python -m multiscale_fmu build` first" in proc.stderr
 
 
 EXIT_CLEANLY = textwrap.dedent("""

@@ -168,7 +168,7 @@ def test_native_fmus_in_libcosim_equal_the_harness(fmu_dir):
     lc = libcosim_loop(fmu_dir, n_steps=1500, flavour="native")
     ours = simulate(Scenario(order="jacobi", duration=0.3, flavour="native"), fmu_dir)
     for key in ("plant.x_pos", "plant.x_vel", "controller.u"):
-        ref = ours[key][1:1501]
+        ref = ours[key]
         assert np.max(np.abs(lc[key] - ref)) <= 1e-12 * np.max(np.abs(ref)), key
 
 

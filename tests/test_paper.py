@@ -10,7 +10,8 @@ import pytest
 import oracle
 from multiscale_fmu.harness.studies.analysis import loops, margins, nyquist_contour, read_design
 from multiscale_fmu.harness.studies.experiment import Claim, Experiment
-from multiscale_fmu.harness.studies.paper import EXPERIMENTS, RUNS, run_paper
+from multiscale_fmu.harness.studies.common import RUNS
+from multiscale_fmu.harness.studies.runner import EXPERIMENTS, run_paper
 from multiscale_fmu.harness.studies.plots import eng, time_scale
 from multiscale_fmu.harness.studies.report import claims
 from multiscale_fmu.harness.runtime.scenario import MODES
@@ -66,7 +67,7 @@ def test_every_experiment_is_one_object_with_its_claims_and_figures():
 
 def test_the_report_rows_are_the_experiments_claims(paper):
     out, s = paper
-    rows = claims(s)
+    rows = claims(s, EXPERIMENTS)
     expected = []
     for name, exp in EXPERIMENTS.items():
         for c in exp.claims:
@@ -286,7 +287,7 @@ def test_the_monte_carlo_row_equals_single_runs_of_its_plants(paper, fmu_dir):
 # -- beyond the paper ---------------------------------------------------------------------------
 
 def test_saturation_anti_windup_and_the_governor(paper):
-    from multiscale_fmu.harness.studies.beyond import TRAVEL, U_MAX
+    from multiscale_fmu.harness.studies.beyond.saturation import TRAVEL, U_MAX
 
     _, s = paper
     st = s["saturation"]["steps"]
@@ -311,7 +312,7 @@ def test_saturation_anti_windup_and_the_governor(paper):
         assert ms["time_saturated_s"] > 0                       # it rides the limit
         assert ms["model_peak_m"] <= ms["peak_m"] * (1 + 1e-9)  # the model is what the stage did
     # told the travel, the governor keeps the model, and so the stage, inside it
-    from multiscale_fmu.harness.studies.beyond import TOLD_TRAVEL
+    from multiscale_fmu.harness.studies.beyond.saturation import TOLD_TRAVEL
     told = st["travel"]["multiscale_told_travel"]
     assert told["time_at_stop_s"] == 0 and told["xi_peak_m_s"] < 1e-15
     assert told["peak_m"] == pytest.approx(TOLD_TRAVEL, rel=1e-9)

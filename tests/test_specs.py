@@ -45,13 +45,18 @@ def test_a_bad_spec_is_refused_naming_the_key(changes, match):
         load_spec(spec(**changes))
 
 
-def test_build_fmu_refuses_a_bad_spec_file_in_one_line(tmp_path):
+@pytest.mark.parametrize("command", [["build_fmu.py"], ["-m", "multiscale_fmu", "build"]])
+def test_build_refuses_a_bad_spec_file_in_one_line_naming_the_option(tmp_path, command):
+    """build_fmu.py and multiscale-fmu build are one command: exit 2, one line naming --spec."""
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(spec(B=[[1.0]])))
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--spec", str(bad), "--out",
+    if command[0] == "build_fmu.py":
+        command = [str(ROOT / "build_fmu.py")]
+    proc = subprocess.run([sys.executable, *command, "--spec", str(bad), "--out",
                            str(tmp_path / "out")], capture_output=True, text=True)
-    assert proc.returncode == 2
+    assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "B: must have 2 rows" in proc.stderr
+    assert ": argument --spec: " in proc.stderr
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
 
 

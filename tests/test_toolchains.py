@@ -29,17 +29,17 @@ def libcosim_api(fmu_dir):
 def test_libcosim_equals_the_harness_in_jacobi_order(fmu_dir, libcosim_api):
     ours = simulate(Scenario(order="jacobi", duration=0.3), fmu_dir)
     lc = libcosim_api
-    assert len(lc["time"]) == 1500
-    assert lc["time"][0] == pytest.approx(2e-4, abs=1e-15)          # integer nanoseconds
+    assert len(lc["time"]) == 1501
+    assert lc["time"][1] == pytest.approx(2e-4, abs=1e-15)          # integer nanoseconds
     for key in SIGNALS:
-        # libcosim samples after each step: sample i is our row i + 1
-        assert rel_err(lc[key], ours[key][1:1501]) < 1e-9, key
+        # libcosim's sample of step s (t_s) is our row s
+        assert rel_err(lc[key], ours[key]) < 1e-9, key
     assert lc["plant.x_pos"][-1] == pytest.approx(1e-3, rel=1e-6)
 
 
 def test_libcosim_differs_from_gauss_seidel_by_the_sample_of_delay(fmu_dir, libcosim_api):
     gs = simulate(Scenario(order="gauss-seidel", duration=0.3), fmu_dir)
-    assert rel_err(libcosim_api["plant.x_pos"], gs["plant.x_pos"][1:1501]) > 1e-3
+    assert rel_err(libcosim_api["plant.x_pos"], gs["plant.x_pos"]) > 1e-3
 
 
 def test_ssp_archive_structure(fmu_dir):
@@ -66,7 +66,7 @@ def test_ssp_runs_the_same_in_libcosim_and_in_the_harness(fmu_dir, libcosim_api)
     assert len(ours.table) == 1501
     for key in SIGNALS:
         assert rel_err(lc_ssp[key], libcosim_api[key]) < 1e-12, key
-        assert rel_err(lc_ssp[key], ours[key][1:1501]) < 1e-9, key
+        assert rel_err(lc_ssp[key], ours[key]) < 1e-9, key
 
 
 def test_fmpy_ssp_loads_our_archive(fmu_dir):
@@ -93,4 +93,24 @@ def test_native_ssp_runs_in_libcosim_like_the_native_loop(fmu_dir):
     lc = libcosim_ssp(fmu_dir / "MultiscaleLoopNative.ssp", n_steps=1500)
     ours = simulate(Scenario(order="jacobi", duration=0.3, flavour="native"), fmu_dir)
     for key in SIGNALS[:3]:
-        assert rel_err(lc[key], ours[key][1:1501]) < 1e-9, key
+        assert rel_err(lc[key], ours[key]) < 1e-9, key
+
+
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_every_host_returns_the_same_rows_for_the_same_scenario(fmu_dir, flavour):
+    """The hosts' one interface: a scenario in, a Result of rows 0..n at t_k = k h out, in the
+    harness's convention; each host equal to the harness's master in its own order."""
+    pytest.importorskip("libcosimpy")
+    from multiscale_fmu.harness.hosts import run as run_in
+
+    for host, order in (("c", "gauss-seidel"), ("libcosim", "jacobi")):
+        sc = Scenario(order=order, duration=0.1, amplitude=5e-4, flavour=flavour)
+        ours, theirs = run_in("fmpy", sc, fmu_dir), run_in(host, sc, fmu_dir)
+        assert len(theirs.table) == len(ours.table) == 501 and theirs.order == order
+        assert np.array_equal(theirs["time"], ours["time"])
+        for key in SIGNALS:
+            assert rel_err(theirs[key], ours[key]) < 1e-12, (host, key)
+    with pytest.raises(ValueError, match="cannot take the scenario's loads"):
+        run_in("c", Scenario(loads=[(0.05, 0.1)]), fmu_dir)
+    with pytest.raises(ValueError, match="cannot take the scenario's order"):
+        run_in("libcosim", Scenario(), fmu_dir)

@@ -122,7 +122,7 @@ def test_the_win64_host_under_wine_equals_the_linux_run(hosts, wine, r):
     assert win.returncode == 0, win.stderr[-2000:]
     a = np.loadtxt(io.StringIO(lin.stdout), delimiter=",", skiprows=1)
     b = np.loadtxt(io.StringIO(win.stdout), delimiter=",", skiprows=1)
-    assert a.shape == b.shape == (1500, 5)
+    assert a.shape == b.shape == (1501, 5)         # the row after initialization, then one per step
     for col in range(5):
         scale = max(np.max(np.abs(a[:, col])), 1e-300)
         assert np.max(np.abs(a[:, col] - b[:, col])) <= 1e-12 * scale, col

@@ -1,4 +1,4 @@
-"""Building the FMUs: ``python build_fmu.py [--native] [--spec FILE] [--out DIR]``.
+"""Building the FMUs: :func:`build` (the command line's ``multiscale-fmu build``, ``python build_fmu.py``).
 
 One module per concern: :mod:`.python_fmu` (pythonfmu and the binary shim),
 :mod:`.model_description` (completing pythonfmu's XML), :mod:`.native` (the C
@@ -15,15 +15,13 @@ version's scalar names: ``MultiscaleController.fmu``, ``MaglevPlant.fmu``
 (FMI 2.0 structured names) and ``<name>Loop.ssp``, ``<name>LoopNative.ssp``.
 """
 
-import argparse
 import json
-import sys
 import tempfile
 from pathlib import Path
 
 from .errors import BuildError
 
-__all__ = ["BuildError", "build", "main"]
+__all__ = ["BuildError", "build"]
 
 #: The paper's default experiment of the scalar FMUs' SSP archive: a 1-mm
 #: setpoint, multiscale, q_int = 1e12, 0.3 s at 5 kHz.
@@ -100,23 +98,3 @@ def build(out_dir, native=False, spec=None, win64=None):
     for suffix, fmus in pairs.items():
         built.append(write_ssp(out_dir / f"{name}{suffix}.ssp", name, dict(fmus), links, parameters))
     return built
-
-
-def main(argv=None):
-    parser = argparse.ArgumentParser(prog="build_fmu.py", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="artifacts", help="output folder (default: ./artifacts)")
-    parser.add_argument("--native", action="store_true",
-                        help="also build the native C FMUs (no Python needed; they design when "
-                             "initialization ends)")
-    parser.add_argument("--spec", help="a plant spec (JSON): build its controller and plant, both flavours")
-    args = parser.parse_args(argv)
-    try:
-        for fmu in build(args.out, native=args.native, spec=args.spec):
-            print(f"built {fmu}")
-    except BuildError as exc:
-        print(f"build_fmu: {exc}", file=sys.stderr)
-        return 1
-    except ValueError as exc:              # a bad spec (SpecError)
-        print(f"build_fmu: {exc}", file=sys.stderr)
-        return 2
-    return 0

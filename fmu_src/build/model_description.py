@@ -2,7 +2,7 @@
 
 pythonfmu 0.7 writes no units, no InitialUnknowns and Outputs with implied
 dependencies on every input. :func:`complete` adds, from the FMU's
-:class:`~maglev_core.spec.Interface`:
+:class:`~multiscale_fmu.interface.spec.Interface`:
 
 * UnitDefinitions and the ``unit`` of every Real;
 * ModelStructure/Outputs with ``dependencies=""``: in co-simulation the

@@ -4,7 +4,7 @@
 dimensions, the variable table (value reference -> type, slot, causality,
 start) and, for every entry of the design problem, the value reference of the
 variable that sets it (or -1 and the fixed value), all made from the same
-:class:`~maglev_core.spec.Interface` as the Python flavour. The binary is
+:class:`~multiscale_fmu.interface.spec.Interface` as the Python flavour. The binary is
 compiled for linux64 with gcc and, when a mingw-w64 cross compiler is found,
 for win64 (importing only Windows system DLLs).
 """

@@ -271,7 +271,7 @@ class PlantStepper:
         self.at_stop = False
 
     def rows(self, h):
-        """``[Ad(h) | Bd(h)]`` compiled by :func:`~maglev_core.kernel.matvec`, made once per ``h``.
+        """``[Ad(h) | Bd(h)]`` compiled by :func:`~.kernel.matvec`, made once per ``h``.
 
         A host that passes ``h = t(n+1) - t(n)`` gives step sizes that differ
         in their last bits, and a jittered step differs from the last one by

@@ -1,7 +1,7 @@
 """From an FMU's variable values to the core's objects, every check naming the variable.
 
 :func:`build_controller` and :func:`build_plant` take an
-:class:`~maglev_core.spec.Interface` (the variable table) and the variables'
+:class:`~multiscale_fmu.interface.spec.Interface` (the variable table) and the variables'
 values by value reference. The checks run in a fixed order, and the native C
 flavour (``native/design.c``) runs the same ones in the same order with the
 same messages:

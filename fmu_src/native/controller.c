@@ -1,5 +1,5 @@
 /*
- * The native controller: maglev_core/parameters.py's checks, the LQ-PI design
+ * The native controller: interface/parameters.py's checks, the LQ-PI design
  * of design.c when initialization ends, and law.py's sampled laws (modes 0-3)
  * at the sample instants t0 + j Ts inside fmi2DoStep.
  *
@@ -530,7 +530,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
         return 0;
     }
     if (m->t_sample < end) {
-        /* what a sample changes, kept to restore on a refusal (slave_base.py: law.snapshot) */
+        /* what a sample changes, kept to restore on a refusal (slaves/fmi2.py: law.snapshot) */
         double s0[NS], u0[NU], rg0[NP], rp0[NP], step_size = m->step_size, lam = m->lam,
                t_sample = m->t_sample;
         long long since = m->since, j = m->j;

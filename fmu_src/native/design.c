@@ -1,6 +1,6 @@
 /*
  * The augmented LQ-PI design (paper eq. 2-5, 13) and the sampled law's
- * matrices, in C: maglev_core/design.py's lqr_pi / dlqr_pi and law.py's
+ * matrices, in C: control/design.py's lqr_pi / dlqr_pi and law.py's
  * law_matrices, check for check and message for message, on the solvers of
  * linalg.c (balanced matrix sign function + Newton refinement for the
  * continuous Riccati equation, doubling + Newton for the discrete one; see

@@ -1,7 +1,7 @@
 /*
- * The augmented LQ-PI design in C (maglev_core/design.py's lqr_pi and dlqr_pi,
+ * The augmented LQ-PI design in C (control/design.py's lqr_pi and dlqr_pi,
  * the same checks in the same order, the same messages) and the sampled
- * law's matrices (maglev_core/law.py's law_matrices). Dimensions are run-time
+ * law's matrices (control/law.py's law_matrices). Dimensions are run-time
  * arguments: n states, r inputs, p tracked outputs; matrices row-major.
  */
 #ifndef DESIGN_H

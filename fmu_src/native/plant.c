@@ -58,7 +58,7 @@ int model_exit_initialization(State *s, char *why, size_t len)
         snprintf(why, len, "invalid parameter: %s", body);
         return 0;
     }
-    for (j = 0; j < NX; ++j) {            /* y = x + n from the first output on (slave_base.py) */
+    for (j = 0; j < NX; ++j) {            /* y = x + n from the first output on (slaves/fmi2.py) */
         double n = s->R[VARS[SRC_n.vr[j]].slot];
         if (!isfinite(n)) {
             snprintf(why, len, "invalid input: %s: the measurement noise must be finite, got %s",

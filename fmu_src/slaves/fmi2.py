@@ -333,7 +333,7 @@ class TableSlave(Fmi2Slave):
 
 
 class ControllerSlave(TableSlave):
-    """The sampled control law of :mod:`maglev_core.law`: designs when initialization ends,
+    """The sampled control law of :mod:`multiscale_fmu.control.law`: designs when initialization ends,
     samples at its own instants ``t0 + j Ts`` inside ``do_step``."""
 
     def __init__(self, **kwargs):

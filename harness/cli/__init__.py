@@ -1,5 +1,79 @@
-"""The command line: ``multiscale-fmu COMMAND`` or ``python -m multiscale_fmu COMMAND``."""
+"""The command line: ``multiscale-fmu COMMAND`` (the console script) or ``python -m multiscale_fmu COMMAND``.
 
-from .main import main
+    build [--native] [--spec FILE] [--out DIR]    build, validate and smoke-run the FMUs
+    demo [--out DIR]                              the README's default scenario
+    step --mode M --amplitude A --duration T [--step-at T] [--order O] [--noise-pos S]
+         [--noise-vel S] [--load N@T] [--setpoint X@T] [--random-load S@HZ] [--seed S]
+         [--channel I] --out DIR
+    sweep [--mode M ...] [step's options] [--vary I.NAME=V1,V2 ...] [--monte-carlo N
+          --spread I.NAME=10% ...] [--preset robustness] --out DIR
+    paper [--out DIR] [--only NAME ...]           the paper's experiments, report.md
+    claims [--channel I] [--amplitude A] [--duration T] [--load N@T] [--out DIR]
+    ssp FILE [--order O] [--step H] [--stop T] [--out DIR]
+    crosscheck [--out DIR]                        FMI cross-check reference results
+    bench [--duration T] [--repeat N]             per-step cost and real-time factor
 
-__all__ = ["main"]
+Global options, in any position: ``--fmus DIR`` (default ./artifacts), ``--flavour
+python|native``, ``--pair NAME`` (a spec pair), ``--controller FMU`` and ``--plant
+FMU`` (your own FMUs with a compatible interface), ``--param INSTANCE.NAME=VALUE``
+(repeatable; instances ``controller`` and ``plant``), ``--version``.
+
+Every argument is checked before anything runs: a bad one gives one line
+``<prog>: <option>: <what is allowed>`` and exit status 2. A failure during a
+run gives one line and exit status 1; the outputs computed before it are kept,
+marked with ``PARTIAL.txt``. Outputs go to the current folder or ``--out``;
+each run replaces its output folder as a whole.
+
+One module per command (:mod:`.build`, :mod:`.step` with ``demo``, :mod:`.sweep`,
+:mod:`.paper` with ``claims``, :mod:`.ssp`, :mod:`.crosscheck`, :mod:`.bench`), each adding its
+parser and its run function; :mod:`.options` (argument types, the shared options),
+:mod:`.checks` (before a run), :mod:`.advice`, :mod:`.output` (what a run writes and prints).
+"""
+
+import sys
+from pathlib import Path
+
+from ... import __version__
+from ..runtime.fmu import FmuError
+from ..runtime.master import RunError
+from . import bench, build, crosscheck, paper, ssp, step, sweep
+from .options import Parser, UsageError, global_options
+
+__all__ = ["main", "parser", "UsageError"]
+
+#: The commands, in the order of the help.
+COMMANDS = (build, step, sweep, paper, ssp, crosscheck, bench)
+
+
+def parser(prog):
+    """The argument parser of the command line (each command module adds its parsers)."""
+    common = Parser(add_help=False)
+    global_options(common, defaults=False)
+    p = Parser(prog=prog, description=__doc__.split("\n\n")[0])
+    global_options(p, defaults=True)
+    p.add_argument("--version", action="version", version=f"multiscale-fmu {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
+    add = lambda name, **kw: sub.add_parser(name, parents=[common], **kw)  # noqa: E731
+    for command in COMMANDS:
+        command.add_parsers(add)
+    return p
+
+
+def main(argv=None, prog=None):
+    """Run a command; returns the exit status (0 ok, 1 a failed run, 2 a bad argument)."""
+    prog = prog or (Path(sys.argv[0]).name if Path(sys.argv[0]).name == "multiscale-fmu"
+                    else "python -m multiscale_fmu")
+    try:
+        args = parser(prog).parse_args(argv)
+        args.prog, args.fmus = prog, Path(args.fmus)
+        status = args.run(args)
+    except UsageError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    except (RunError, FmuError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 1
+    return status or 0

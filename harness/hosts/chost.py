@@ -19,7 +19,7 @@ from ..runtime.files import compile_c
 from ..runtime.fmu import model_description
 from ..runtime.scenario import H, fmu_paths
 
-__all__ = ["SOURCE", "build_host", "host_arguments", "run_host"]
+__all__ = ["SOURCE", "build_host", "host_arguments", "run_host", "run"]
 
 SOURCE = Path(__file__).with_name("fmi2_host.c")
 #: The variables the host exchanges, by the paper's scalar names.
@@ -59,7 +59,8 @@ def host_arguments(fmu_dir, workdir, flavour="python", n=1500, h=H, r=1e-3, ever
 def run_host(fmu_dir, flavour="python", n=1500, h=H, r=1e-3, every=1, steps="fixed", env=None,
              timeout=600):
     """Run the host; returns ``(proc, rows, stepping_s)``: the finished process, its rows
-    (time, x_pos, x_vel, u, xi) as an array, and the stepping loop's wall time it printed.
+    (time, x_pos, x_vel, u, xi: after initialization, then after each step) as an array, and
+    the stepping loop's wall time it printed.
     ``proc.wall_s`` is the whole process's wall time (start, load, initialize, step, free)."""
     exe = build_host()
     with tempfile.TemporaryDirectory() as work:
@@ -75,3 +76,36 @@ def run_host(fmu_dir, flavour="python", n=1500, h=H, r=1e-3, every=1, steps="fix
         if line.startswith("host: ") and " steps in " in line:
             stepping = float(line.split(" steps in ")[1].split()[0])
     return proc, rows, stepping
+
+
+#: The host's columns in the harness's names.
+COLUMNS = ("time", "plant.x_pos", "plant.x_vel", "controller.u", "controller.xi")
+
+
+def run(sc, fmu_dir):
+    """The scenario in the C host (:mod:`..hosts` interface): a Result of rows 0..n.
+
+    The host runs the paper's scalar pair, Gauss-Seidel, with the FMUs' own parameters: a
+    setpoint step of ``sc.amplitude`` at t = 0 in the default mode (multiscale, q_int =
+    1e12), no loads, noise or further setpoints; any other scenario is refused."""
+    from ..runtime.master import Result
+    from . import on_grid
+
+    default = type(sc)()
+    plain = dict(mode=default.mode, q_int=default.q_int, order="gauss-seidel", step_time=0.0,
+                 noise_pos=0.0, noise_vel=0.0, noise={}, loads=[], setpoints=[], band_load=None,
+                 controller={}, plant={}, pair=None, controller_fmu=None, plant_fmu=None)
+    other = [k for k, v in plain.items() if getattr(sc, k) != v]
+    if other:
+        raise ValueError(f"the C host runs the paper's pair with a plain step: it cannot take "
+                         f"the scenario's {', '.join(other)}")
+    n = sc.n_steps - 1
+    proc, rows, stepping = run_host(fmu_dir, sc.flavour, n=n, h=sc.h, r=sc.amplitude)
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"the C host failed: {tail}")
+    table = np.zeros(len(rows), dtype=[(c, float) for c in COLUMNS])
+    for i, c in enumerate(COLUMNS):
+        table[c] = rows[:, i]
+    return Result(table=on_grid(table, sc.h, host="the C host"), order="gauss-seidel", h=sc.h,
+                  step_wall_s=stepping or float("nan"))

@@ -79,6 +79,6 @@ def _write_flavour(fmu_dir, out, flavour, suffix, paths):
             "0.2-N load step at 0.15 s. The reference outputs were computed by driving the FMU "
             "alone from that file with fmpy (inputs at t_k set before the step from t_k; those "
             "at t0 also before initialization ends).\n\n"
-            "Regenerate with: python -m harness crosscheck\n")
+            "Regenerate with: multiscale-fmu crosscheck\n")
         written[model] = folder
     return written

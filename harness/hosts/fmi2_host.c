@@ -10,12 +10,12 @@
  * x_vel (the caller reads them from the modelDescription). It loads each
  * binary with dlopen, runs instantiate, setup, initialization (r set as a
  * start value), N steps of size H with t_k = k H from the step counter, then
- * terminate and free, checks every status, prints one CSV row per step
- * (time, x_pos, x_vel, u, xi, after the step) and exits 0 only if every call,
- * teardown included, returned fmi2OK.
+ * terminate and free, checks every status, prints one CSV row after
+ * initialization (t = 0) and one per step (time, x_pos, x_vel, u, xi, after the
+ * step) and exits 0 only if every call, teardown included, returned fmi2OK.
  *
- * EVERY (default 1): print every EVERY-th row and the last (0: the last only,
- * for timing). STEPS: "fixed" (default: every step is H) or "diff" (the step is
+ * EVERY (default 1): print the first row, every EVERY-th row and the last (0: the
+ * last only, for timing). STEPS: "fixed" (default: every step is H) or "diff" (the step is
  * t(k+1) - t(k) with t(k) = k H, as fmusim and Ecos pass it: it differs from H
  * in the last bits from step to step). On stderr: "host: N steps in S s" (the
  * stepping loop's wall time, monotonic clock).
@@ -247,6 +247,11 @@ int main(int argc, char **argv)
     ok &= check(&plant, "fmi2ExitInitializationMode", plant.exit_init(plant.c));
 
     printf("time,x_pos,x_vel,u,xi\n");
+    if (ok && every > 0) {             /* the row of t = 0: the outputs after initialization */
+        ok &= check(&plant, "fmi2GetReal(x)", plant.get_real(plant.c, vr_pout, 2, pout));
+        ok &= check(&ctrl, "fmi2GetReal(u, xi)", ctrl.get_real(ctrl.c, vr_cout, 2, cout));
+        printf("%.17g,%.17g,%.17g,%.17g,%.17g\n", 0.0, pout[0], pout[1], cout[0], cout[1]);
+    }
     started = seconds();
     for (k = 0; ok && k < n; ++k) {
         fmi2Real t = (fmi2Real)k * h, step = diff ? (fmi2Real)(k + 1) * h - t : h;

@@ -2,8 +2,10 @@
 
 libcosim (Open Simulation Platform) steps every FMU from the values exchanged
 at the start of the step (its fixed-step algorithm is Jacobi) with time in
-integer nanoseconds: 200 us is exactly 200000 ns. Its observer samples after
-each step, so sample i is the state at t_(i+1).
+integer nanoseconds: 200 us is exactly 200000 ns. Its time-series observer keeps
+a sample per step, step s at t_s (step 0: after initialization), which is the
+harness's row s; one call returns at most as many samples as steps were taken, so
+step 0 is read on its own.
 """
 
 import numpy as np
@@ -12,7 +14,7 @@ from ..runtime.fmu import model_description
 from ..runtime.loop import loop_signals
 from ..runtime.scenario import H, MODES, fmu_paths
 
-__all__ = ["libcosim_execution", "libcosim_loop", "libcosim_ssp"]
+__all__ = ["libcosim_execution", "libcosim_loop", "libcosim_ssp", "run", "run_ssp_file"]
 
 NS = 1_000_000_000
 
@@ -24,7 +26,8 @@ def _quiet():
 
 
 def _record(ex, slaves, names, n_steps):
-    """Step ``n_steps`` times and return {instance.var: samples after each step}."""
+    """Step ``n_steps`` times and return ``{"time": ..., instance.var: ...}``: the samples of
+    steps 0 .. n_steps (t_0 .. t_n, the harness's rows 0 .. n)."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver
 
@@ -41,8 +44,11 @@ def _record(ex, slaves, names, n_steps):
     out = {}
     for full in names:
         inst, var = full.split(".")
-        times, steps, values = obs.time_series_real_samples(slaves[inst], refs[inst][var],
-                                                            from_step=1, sample_count=n_steps)
+        t0, _, v0 = obs.time_series_real_samples(slaves[inst], refs[inst][var], from_step=0,
+                                                 sample_count=n_steps + 1)
+        t, _, v = obs.time_series_real_samples(slaves[inst], refs[inst][var], from_step=1,
+                                               sample_count=n_steps)
+        times, values = list(t0[:1]) + list(t), list(v0[:1]) + list(v)
         out[full] = np.asarray(values, float)
         out["time"] = np.asarray(times, float) / NS
     return out
@@ -76,7 +82,7 @@ def libcosim_execution(fmu_dir, mode="multiscale", amplitude=1e-3, h=H, flavour=
 
 
 def libcosim_loop(fmu_dir, mode="multiscale", amplitude=1e-3, n_steps=1500, h=H, flavour="python"):
-    """Run :func:`libcosim_execution` ``n_steps`` steps; ``{instance.var: samples}``."""
+    """Run :func:`libcosim_execution` ``n_steps`` steps; ``{instance.var: samples of rows 0..n}``."""
     ex, slaves = libcosim_execution(fmu_dir, mode, amplitude, h, flavour)
     return _record(ex, slaves, SIGNALS, n_steps)
 
@@ -89,3 +95,36 @@ def libcosim_ssp(ssp_file, n_steps=1500, h=H):
     ex = CosimExecution.from_ssp_file(str(ssp_file), step_size=int(round(h * NS)))
     slaves = {info.name.decode(): info.index for info in ex.slave_infos()}
     return _record(ex, slaves, SIGNALS, n_steps)
+
+
+def _result(samples, h):
+    from ..runtime.master import Result
+    from . import on_grid
+
+    names = ["time"] + [k for k in samples if k != "time"]
+    table = np.zeros(len(samples["time"]), dtype=[(c, float) for c in names])
+    for c in names:
+        table[c] = samples[c]
+    return Result(table=on_grid(table, h, host="libcosim"), order="jacobi", h=h)
+
+
+def run(sc, fmu_dir):
+    """The scenario in libcosim (:mod:`..hosts` interface): a Result of rows 0..n, Jacobi.
+
+    libcosim has no signal sources here: a setpoint step of ``sc.amplitude`` at t = 0 of the
+    paper's pair, in any mode, no loads, noise or further setpoints."""
+    default = type(sc)()
+    plain = dict(q_int=default.q_int, order="jacobi", step_time=0.0, noise_pos=0.0, noise_vel=0.0,
+                 noise={}, loads=[], setpoints=[], band_load=None, controller={}, plant={},
+                 pair=None, controller_fmu=None, plant_fmu=None)
+    other = [k for k, v in plain.items() if getattr(sc, k) != v]
+    if other:
+        raise ValueError(f"the libcosim host runs the paper's pair with a plain step, Jacobi: it "
+                         f"cannot take the scenario's {', '.join(other)}")
+    ex, slaves = libcosim_execution(fmu_dir, sc.mode, sc.amplitude, sc.h, sc.flavour)
+    return _result(_record(ex, slaves, SIGNALS, sc.n_steps - 1), sc.h)
+
+
+def run_ssp_file(ssp_file, n_steps=1500, h=H):
+    """An SSP archive in libcosim: a Result of rows 0..n_steps."""
+    return _result(libcosim_ssp(ssp_file, n_steps, h), h)

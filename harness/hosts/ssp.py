@@ -86,7 +86,7 @@ def read_ssp(path):
 
 
 def run_ssp(path, order="jacobi", step_size=None, stop_time=None, progress=False):
-    """Run the system with :func:`harness.master.run`; returns its Result.
+    """Run the system with :func:`~multiscale_fmu.harness.runtime.master.run`; returns its Result.
 
     The step size and stop time default to the archive's; the order defaults
     to Jacobi, as in libcosim. Instances step in the order the .ssd lists them.

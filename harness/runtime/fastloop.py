@@ -3,7 +3,7 @@
 The FMI calls of a communication step cost about 0.1 us each in C; through
 ctypes from a Python loop about 0.5 us, which dominates the native FMUs'
 step. :func:`loop` returns the compiled function, or None where there is no
-compiler (then :class:`harness.master.Algorithm` steps in Python, the same
+compiler (then :class:`~.master.Algorithm` steps in Python, the same
 calls in the same order). ``MULTISCALE_FASTLOOP=0`` in the environment keeps
 the Python loop.
 """
@@ -66,7 +66,7 @@ def loop():
 
 
 def ports_of(algorithm):
-    """The C description of an :class:`harness.master.Algorithm`'s FMUs (kept alive with it)."""
+    """The C description of an :class:`~.master.Algorithm`'s FMUs (kept alive with it)."""
     seq = algorithm.sequence
     index = {id(p): i for i, p in enumerate(seq)}
     keep = []

@@ -23,7 +23,7 @@ def write_columns(path, columns):
 
 
 def write_table(path, table):
-    """CSV of a structured array (a :class:`harness.master.Result` table), columns in order."""
+    """CSV of a structured array (a :class:`~multiscale_fmu.harness.runtime.master.Result` table), columns in order."""
     write_columns(path, {n: table[n] for n in table.dtype.names})
 
 

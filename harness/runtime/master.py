@@ -5,7 +5,7 @@
 * An **algorithm** (:class:`Algorithm`, ``order`` Gauss-Seidel or Jacobi)
   steps initialized FMUs it does not own, over their connections.
 * **Sources** drive the inputs no FMU feeds: ``{(instance, variable): array}``,
-  sample k set before step k (setpoints, loads, noise; :mod:`harness.signals`).
+  sample k set before step k (setpoints, loads, noise; :mod:`.signals`).
 * A **recorder** (:class:`Recorder`) is given every communication point and
   keeps every K-th row (and the last), in memory or appended to a CSV file.
 
@@ -107,12 +107,12 @@ class Algorithm:
 
     Parameters
     ----------
-    fmus : list of :class:`harness.fmu.Fmu`
+    fmus : list of :class:`~.fmu.Fmu`
         Initialized instances, in Gauss-Seidel order.
     connections : list of :class:`Connection`
     sources : dict
         ``{(instance, variable): array or Source}``: arrays of at least
-        ``n_steps`` samples, or :class:`harness.signals.Source` objects drawn
+        ``n_steps`` samples, or :class:`~.signals.Source` objects drawn
         chunk by chunk (for runs too long to hold a signal whole).
     h, t0 : float
         Communication step and start time.
@@ -376,7 +376,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
 
     Parameters
     ----------
-    fmus : list of :class:`harness.fmu.Fmu`
+    fmus : list of :class:`~.fmu.Fmu`
         Instances in Gauss-Seidel order; each is initialized here and closed
         at the end, also after a failure.
     connections, signals, h, n_steps, order, t0

@@ -27,7 +27,7 @@ from .master import run
 from .metrics import load_metrics, step_metrics
 
 __all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_metrics",
-           "segment_metrics", "MODES", "FLAVOURS"]
+           "segment_metrics", "MODES", "FLAVOURS", "MissingFmuError"]
 
 #: Rows a streamed run keeps in memory for its figure.
 PREVIEW = 5000
@@ -38,8 +38,6 @@ H = 2e-4
 MODES = {name: value for value, (name, _, _) in MODE_TABLE.items()}
 LABELS = {name: label for _, (name, label, _) in MODE_TABLE.items()}
 FLAVOURS = {"python": "", "native": "Native"}
-#: The command that builds the FMUs in this install (the CLI sets it): named when one is missing.
-BUILD_COMMAND = "python build_fmu.py"
 #: The FMUs of the first version's scalar interface (the paper's x-axis).
 SCALAR_PAIR = ("MultiscaleController", "MaglevPlant")
 
@@ -97,7 +95,7 @@ def fmu_paths(fmu_dir, flavour="python", pair=None):
     """Paths of a pair's controller and plant FMU in ``fmu_dir``: ``{"controller": ..., "plant": ...}``.
 
     ``python``: the pythonfmu FMUs; ``native``: the C FMUs. ``pair``: a spec
-    name (``build_fmu.py --spec``), or None for the paper's scalar FMUs.
+    name (``build --spec``), or None for the paper's scalar FMUs.
     """
     if flavour not in FLAVOURS:
         raise ValueError(f"flavour must be one of {sorted(FLAVOURS)}, got {flavour!r}")
@@ -107,12 +105,23 @@ def fmu_paths(fmu_dir, flavour="python", pair=None):
     paths = {kind: fmu_dir / f"{name}{suffix}.fmu" for kind, name in zip(("controller", "plant"), names)}
     for path in paths.values():
         if not path.is_file():
-            if pair is None:
-                hint = BUILD_COMMAND + (" --native" if suffix else "")
-            else:
-                hint = f"{BUILD_COMMAND} --spec <the spec file of {pair}>"
-            raise FileNotFoundError(f"{path} not found: run `{hint}` first")
+            raise MissingFmuError(path, pair, bool(suffix))
     return paths
+
+
+class MissingFmuError(FileNotFoundError):
+    """An FMU of the pair is not in the folder: ``path``; ``pair`` (None: the paper's FMUs) and
+    ``native`` say which build makes it (:meth:`build_arguments`)."""
+
+    def __init__(self, path, pair, native):
+        self.path, self.pair, self.native = Path(path), pair, native
+        super().__init__(f"{path} not found: build it first (build {self.build_arguments()})")
+
+    def build_arguments(self):
+        """The arguments of the build command that makes the missing FMU."""
+        if self.pair is not None:
+            return f"--spec <the spec file of {self.pair}>"
+        return "--native" if self.native else ""
 
 
 def scenario_paths(sc, fmu_dir):
@@ -128,7 +137,7 @@ def scenario_paths(sc, fmu_dir):
 
 
 def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
-    """Run the scenario; return :class:`harness.master.Result` (raises RunError).
+    """Run the scenario; return :class:`~multiscale_fmu.harness.runtime.master.Result` (raises RunError).
 
     ``every``: keep every K-th communication point (and the last); ``stream``:
     write the kept rows to this CSV file instead of keeping them (the table

@@ -124,11 +124,11 @@ class _Load:
 
 
 class StreamingMetrics:
-    """An observer of :class:`harness.master.Recorder`: ``step``'s metrics of the whole run.
+    """An observer of :class:`~.master.Recorder`: ``step``'s metrics of the whole run.
 
     Parameters
     ----------
-    sc : harness.scenario.Scenario
+    sc : ~.scenario.Scenario
     loop : harness.loop.LoopSignals
     names : list of str
         The recorder's columns (``time`` excluded).
@@ -183,7 +183,7 @@ class StreamingMetrics:
                 window.feed(k[m], t[m], y[m], r[m])
 
     def window_metrics(self):
-        """As :func:`harness.scenario.window_metrics` of the whole record."""
+        """As :func:`~.scenario.window_metrics` of the whole record."""
         out = self._with_u(self.main)
         for i, (_, _, window) in enumerate(self.loads):
             out.update({f"load{i + 1}_{k}": v for k, v in window.result().items()})
@@ -192,7 +192,7 @@ class StreamingMetrics:
         return out
 
     def segment_metrics(self):
-        """As :func:`harness.scenario.segment_metrics` of the whole record."""
+        """As :func:`~.scenario.segment_metrics` of the whole record."""
         rows = [(label, self._with_u(w)) for label, w in self.segments]
         rows += [(f"load {value:g} at {at:g} s", w.result()) for at, value, w in self.loads]
         return rows

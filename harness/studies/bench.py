@@ -1,6 +1,6 @@
 """Benchmark: the co-simulation of the two FMUs against a pure-Python loop.
 
-``python -m harness bench`` runs the default closed loop (1-mm step,
+``multiscale-fmu bench`` runs the default closed loop (1-mm step,
 multiscale, Gauss-Seidel, h = 200 us) for 1 s of simulated time, several
 times, and prints the first (cold) and the best wall time of a whole run
 (the harness extracts an FMU once per process, as importers do), microseconds per communication step,

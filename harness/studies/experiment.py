@@ -1,13 +1,13 @@
-"""What an experiment of ``python -m harness paper`` is: one declarative object.
+"""What an experiment of ``multiscale-fmu paper`` is: one declarative object.
 
 An :class:`Experiment` carries everything about one experiment side by side:
 how it runs (its scenarios, a function of the shared :class:`Context` that
 returns its summary), the figures it writes (each a PNG next to the CSV it was
 drawn from), and its :class:`Claim` rows: the paper's claim, the paper's value
 and how our value and the verdict follow from the summary. The report
-(:func:`harness.report.claims`, :func:`harness.report.write_report`) and
+(:func:`.report.claims`, :func:`.report.write_report`) and
 ``summary.json`` are made from these objects alone, so adding an experiment is
-adding one object to :data:`harness.paper.EXPERIMENTS`.
+adding one object to :data:`.runner.EXPERIMENTS`.
 """
 
 from dataclasses import dataclass, field
@@ -75,7 +75,7 @@ class Experiment:
 class Context:
     """What the experiments share: the FMUs, the output folder, the controller's design.
 
-    ``sim`` runs a :class:`~harness.scenario.Scenario` of these FMUs, once per
+    ``sim`` runs a :class:`~~.scenario.Scenario` of these FMUs, once per
     distinct scenario (experiments that need the same run share it).
     """
 

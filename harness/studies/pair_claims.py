@@ -1,4 +1,4 @@
-"""The paper's three claims on any controller/plant pair: ``python -m harness [--pair P] claims``.
+"""The paper's three claims on any controller/plant pair: ``multiscale-fmu [--pair P] claims``.
 
 The multiscale law (mode 1) against conventional optimal PI (mode 0) with the
 same gains, on a setpoint step of one tracked output followed by a load step,

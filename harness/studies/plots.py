@@ -118,7 +118,7 @@ def plot_responses(path, runs, amplitude, title, loads=(), styles=None, xlim=Non
                    inset=None):
     """Tracked output, log tracking error, command and loads of one or more runs.
 
-    ``runs``: ``[(label, result)]`` (results of :func:`harness.scenario.simulate`,
+    ``runs``: ``[(label, result)]`` (results of :func:`~multiscale_fmu.harness.runtime.scenario.simulate`,
     drawn from their ``loop.r``, ``loop.y``, ``loop.u`` and ``plant.d`` columns);
     ``amplitude``: the step size (it sets the length unit and the floor of the
     error panel, ``1e-9 |amplitude|``); ``title``: the caller's description of

@@ -1,4 +1,4 @@
-"""Many co-simulations of the FMUs on Dask: ``python -m harness sweep``.
+"""Many co-simulations of the FMUs on Dask: ``multiscale-fmu sweep``.
 
 A sweep is a list of runs, each a ``step`` scenario (mode, setpoint, loads,
 noise) with some FMU parameters changed:
@@ -46,7 +46,7 @@ LOAD_METRICS = ("peak_deviation_m", "iae_m_s", "recovery_time_s")
 
 @dataclass
 class RunSpec:
-    """One run: a scenario (the keyword arguments of :class:`harness.scenario.Scenario`, JSON-able)
+    """One run: a scenario (the keyword arguments of :class:`~.scenario.Scenario`, JSON-able)
     and what it is in the sweep (the varied parameters, by ``instance.name``)."""
 
     scenario: dict

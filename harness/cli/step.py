@@ -1,0 +1,85 @@
+"""``step``: one setpoint step (or a sequence) of the closed loop; ``demo``: the default scenario,
+multiscale against conventional optimal PI."""
+
+import os
+
+import numpy as np
+
+from ..runtime.files import output_folder, write_json
+from ..runtime.scenario import MODES, segment_metrics
+from .checks import check_out, check_step, fmus, parameters, scenario_of
+from .options import count, scenario_options
+from .output import LOAD_KEYS, run_into, table
+
+__all__ = ["add_parsers"]
+
+#: White noise of sigma 2.5 nm shows about 18 nm peak-to-peak over 1501 samples (Sec. I).
+DEMO_NOISE_POS = 2.5e-9
+DEMO_LOAD = (0.15, 0.2)
+
+
+def add_parsers(add):
+    s = add("step", help="one setpoint step (or a sequence) of the closed loop")
+    s.add_argument("--mode", choices=tuple(MODES), required=True, help="controller mode")
+    scenario_options(s, required=True)
+    s.add_argument("--record-every", type=count(1), default=1, metavar="K",
+                   help="keep every K-th communication point in result.csv (the metrics still see all)")
+    s.add_argument("--stream", action="store_true",
+                   help="write result.csv while the run goes instead of keeping the record in memory")
+    s.add_argument("--out", required=True, help="output folder")
+    s.set_defaults(run=run)
+    d = add("demo", help="the default scenario: multiscale vs conventional")
+    d.add_argument("--out", default=os.path.join("artifacts", "demo"))
+    d.add_argument("--seed", type=count(0), default=0)
+    d.set_defaults(run=run_demo)
+
+
+def run(args):
+    params = check_step(args)
+    sc = scenario_of(args, params, mode=args.mode, amplitude=args.amplitude, duration=args.duration,
+                   step_time=args.step_at, q_int=args.q_int, order=args.order,
+                   noise_pos=args.noise_pos, noise_vel=args.noise_vel, loads=list(args.load),
+                   setpoints=list(args.setpoint), seed=args.seed, channel=args.channel,
+                   load_channel=args.load_channel)
+    with output_folder(args.out) as out:
+        result, metrics = run_into(sc, args.fmus, out, every=args.record_every,
+                               stream=args.stream)
+    steps = [(label, m) for label, m in segment_metrics(sc, result) if "overshoot_pct" in m]
+    loads = [(label, m) for label, m in segment_metrics(sc, result) if "peak_deviation_m" in m]
+    print(table(steps))
+    if loads:
+        print()
+        print(table(loads, LOAD_KEYS))
+    if metrics.get("time_at_stop_s"):
+        print(f"\nat a travel stop (plant.at_stop) for {metrics['time_at_stop_s'] * 1e3:g} ms of the run")
+    print(f"wrote {args.out}/result.csv, metrics.json, response.png")
+
+
+def run_demo(args):
+    from ..studies.plots import plot_responses
+
+    paths, _ = fmus(args)
+    params = parameters(args, paths)
+    check_out(args.out)
+    runs, rows = [], []
+    with output_folder(args.out) as out:
+        for mode in ("multiscale", "conventional"):
+            sc = scenario_of(args, params, mode=mode, amplitude=1e-3, duration=0.3, q_int=1e12,
+                           noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed)
+            (out / mode).mkdir()
+            result, metrics = run_into(sc, args.fmus, out / mode)
+            runs.append((sc.label(), result))
+            rows.append((sc.label(), metrics))
+        noise = runs[0][1]["plant.n_pos"] if "plant.n_pos" in runs[0][1].columns else np.zeros(1)
+        plot_responses(out / "response.png", runs, 1e-3,
+                       "1-mm step, multiscale vs conventional optimal PI (q_int = 1e12), "
+                       f"noise {np.ptp(noise) * 1e9:.0f} nm p-p, load step {DEMO_LOAD[1]:g} N at "
+                       f"{DEMO_LOAD[0]:g} s", [DEMO_LOAD])
+        write_json(out / "metrics.json", {label.split(" ")[0]: m for label, m in rows})
+    print(f"position noise: sigma {DEMO_NOISE_POS * 1e9:g} nm, {np.ptp(noise) * 1e9:.1f} nm "
+          f"peak-to-peak; load step {DEMO_LOAD[1]:g} N at {DEMO_LOAD[0]:g} s")
+    print(table(rows))
+    for label, m in rows:
+        print(f"{label}: load peak deviation {m['load1_peak_deviation_m'] * 1e6:.2f} µm, "
+              f"recovery to 5 % of the peak {m['load1_recovery_time_s'] * 1e3:.1f} ms")
+    print(f"wrote {args.out}/response.png and {args.out}/<mode>/result.csv, metrics.json, response.png")

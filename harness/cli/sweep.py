@@ -1,0 +1,130 @@
+"""``sweep``: many runs on Dask: grids, Monte-Carlo spreads, the robustness preset."""
+
+import difflib
+import math
+import sys
+from pathlib import Path
+
+from ..runtime.files import write_json
+from ..runtime.fmu import model_description
+from ..runtime.scenario import MODES
+from .checks import check_step, fmus
+from .options import UsageError, count, scenario_options
+
+__all__ = ["add_parsers"]
+
+
+def add_parsers(add):
+    sw = add("sweep", help="many runs on Dask: grids, Monte-Carlo spreads, the robustness preset")
+    sw.add_argument("--mode", choices=tuple(MODES), action="append", help="controller mode (repeatable; "
+                    "default all four)")
+    scenario_options(sw, required=False)
+    sw.add_argument("--vary", action="append", default=[], metavar="INSTANCE.NAME=V1,V2,...",
+                    help="a grid of values (xF: F times the start value); the runs are the product")
+    sw.add_argument("--monte-carlo", type=count(1), metavar="N", help="N seeded draws of the --spread parameters")
+    sw.add_argument("--spread", action="append", default=[], metavar="INSTANCE.NAME=10%|normal:5%",
+                    help="uniform (or normal) relative spread of a parameter for --monte-carlo")
+    sw.add_argument("--preset", choices=("robustness",), help="robustness: 1e4 plants, a11, a21, b2 "
+                    "within +-20 %%, modes 0-3 (--monte-carlo N to change the count)")
+    sw.add_argument("--workers", type=count(1), help="LocalCluster workers (default: the cores)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster, e.g. tcp://host:8786")
+    sw.add_argument("--out", required=True, help="output folder (a rerun skips the runs done)")
+    sw.set_defaults(run=run)
+
+
+def percent(text, where):
+    kind, _, width = text.rpartition(":")
+    kind = kind or "uniform"
+    if kind not in ("uniform", "normal") or not width.endswith("%"):
+        raise UsageError(f"argument --spread: {where}: expected 10% or normal:5%, got {text!r}")
+    try:
+        value = float(width[:-1]) / 100.0
+    except ValueError:
+        raise UsageError(f"argument --spread: {where}: expected 10% or normal:5%, got {text!r}") from None
+    if not (math.isfinite(value) and 0 < value < (1.0 if kind == "uniform" else 0.5)):
+        raise UsageError(f"argument --spread: {where}: the spread must lie in (0, 100) % (uniform) or "
+                         f"(0, 50) % (normal), got {text!r}")
+    return kind, value
+
+
+def sweep_targets(args, paths, options):
+    """``{instance.name: text}`` of --vary or --spread, each a parameter of the FMUs; and the
+    start values."""
+    out, starts = {}, {}
+    for text in options:
+        target, sep, values = text.partition("=")
+        inst, dot, name = target.partition(".")
+        if not (sep and dot and values) or inst not in ("controller", "plant"):
+            raise UsageError(f"argument --vary/--spread: expected controller.NAME=... or plant.NAME=..., "
+                             f"got {text!r}")
+        variables = {v.name: v for v in model_description(paths[inst]).modelVariables}
+        var = variables.get(name)
+        if var is None or var.causality != "parameter":
+            close = difflib.get_close_matches(name, [n for n, v in variables.items()
+                                                     if v.causality == "parameter"], n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise UsageError(f"argument --vary/--spread: {inst} has no parameter {name!r}{hint}")
+        out[target] = values
+        starts[target] = float(var.start)
+    return out, starts
+
+
+def run(args):
+    from ..studies import sweep as sw
+
+    params = check_step(args, with_out=False)
+    paths, _ = fmus(args)
+    modes = args.mode or list(MODES)
+    scenario = dict(amplitude=args.amplitude, duration=args.duration, step_time=args.step_at,
+                    q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
+                    noise_vel=args.noise_vel, loads=list(args.load), setpoints=list(args.setpoint),
+                    seed=args.seed, channel=args.channel, load_channel=args.load_channel,
+                    flavour=args.flavour, pair=args.pair,
+                    controller=params["controller"], plant=params["plant"],
+                    controller_fmu=str(args.controller) if args.controller else None,
+                    plant_fmu=str(args.plant) if args.plant else None)
+    if args.random_load:
+        scenario["band_load"] = (args.random_load[1], args.random_load[0])
+    vary, starts = sweep_targets(args, paths, args.vary)
+    spread, spread_starts = sweep_targets(args, paths, args.spread)
+    starts.update(spread_starts)
+    if args.preset:
+        if vary or spread:
+            raise UsageError("argument --preset: a preset defines its own --vary/--spread")
+        specs = sw.robustness_runs(args.monte_carlo or 10_000, args.seed, args.flavour)
+        for spec in specs:
+            spec.scenario.update(pair=args.pair)
+        grid = None
+    elif args.monte_carlo:
+        if vary or not spread:
+            raise UsageError("argument --monte-carlo: give --spread (and no --vary)")
+        spread = {k: percent(v, k) for k, v in spread.items()}
+        specs = sw.monte_carlo_runs(scenario, modes, spread, starts, args.monte_carlo, args.seed)
+        grid = None
+    else:
+        if spread:
+            raise UsageError("argument --spread: needs --monte-carlo N")
+        try:
+            specs = sw.grid_runs(scenario, modes, {k: v.split(",") for k, v in vary.items()}, starts)
+        except ValueError as exc:
+            raise UsageError(f"argument {exc}") from None
+        grid = list(vary) if len(vary) == 2 else None
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"argument --out: {out} is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"sweep: {len(specs)} runs ({len(modes) if not args.preset else 4} modes) into {out}")
+    rows = sw.run_sweep(specs, args.fmus, out, workers=args.workers, scheduler=args.scheduler,
+                        progress=sys.stderr.isatty())
+    wanted = {s.key for s in specs}
+    rows = [r for r in rows if r["key"] in wanted]
+    varied = [k for k in sw.columns_of(specs, 0) if k not in ("key", "mode") and k not in sw.METRICS
+              and k not in ("status", "wall_s")]
+    sw.figures(out, rows, varied, grid)
+    table = sw.summary_table(rows)
+    (out / "summary.md").write_text(table)
+    write_json(out / "sweep.json", {"runs": len(specs), "modes": modes, "vary": vary,
+                                    "spread": args.spread, "preset": args.preset, "seed": args.seed})
+    print(table)
+    failed = sum(r["status"].startswith("failed") for r in rows)
+    print(f"wrote {out}/runs.csv ({len(rows)} runs, {failed} failed), summary.md and figures")

@@ -1,0 +1,64 @@
+"""Running the paper's experiments: ``multiscale-fmu paper``.
+
+:data:`EXPERIMENTS` holds every experiment by name, the reproduction's (:mod:`.paper`) and
+then those beyond the paper (:mod:`.beyond`); :func:`run_paper` runs them (all, or some)
+into one folder: a PNG and the CSV it was drawn from per figure, ``summary.json`` and
+``report.md``, which lays out the claims of the experiments that ran.
+"""
+
+from pathlib import Path
+
+from ..runtime.files import write_json
+from ..runtime.scenario import fmu_paths
+from . import beyond, paper
+from .analysis import read_design
+from .experiment import Context
+from .report import write_report
+
+__all__ = ["EXPERIMENTS", "run_paper", "context"]
+
+
+def _table(*groups):
+    table = {}
+    for group in groups:
+        for exp in group:
+            if exp.name in table:
+                raise ValueError(f"experiment {exp.name!r} defined twice")
+            table[exp.name] = exp
+    return table
+
+
+#: Every experiment by name, in the report's order.
+EXPERIMENTS = _table(paper.EXPERIMENTS, beyond.EXPERIMENTS)
+
+
+def context(fmu_dir, out, flavour="python", options=None):
+    """What the experiments share: the FMU folder and flavour, the output folder, the design,
+    and the options of experiments (``monte_carlo``: plants per mode, ``robustness_runs``)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = fmu_paths(fmu_dir, flavour)
+    return Context(fmus=fmu_dir, flavour=flavour, out=out, design=read_design(paths["controller"]),
+                   options=dict(options or {}))
+
+
+def run_paper(fmu_dir, out, only=None, progress=print, flavour="python", experiments=None, options=None):
+    """Run the experiments (all, or the names in ``only``); write summary.json and report.md.
+
+    ``experiments``: the name -> :class:`Experiment` table to run (default :data:`EXPERIMENTS`);
+    ``options``: see :func:`context`.
+    """
+    experiments = EXPERIMENTS if experiments is None else experiments
+    ctx = context(fmu_dir, out, flavour, options)
+    summary = {}
+    for name, exp in experiments.items():
+        if only and name not in only:
+            continue
+        progress(f"  {name}: {exp.title}.")
+        summary[name] = exp.run(ctx)
+    for name, exp in experiments.items():
+        if name in summary and exp.publish is not None:
+            summary.update(exp.publish(summary[name]))
+    write_json(ctx.out / "summary.json", summary)
+    write_report(ctx.out, summary, experiments, notes=paper.NOTES)
+    return summary
