@@ -8,16 +8,15 @@ functions) and called through ctypes with run-time dimensions.
 import ctypes
 import shutil
 import subprocess
-from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
+from multiscale_fmu.build.native import NATIVE, constants_header
 from multiscale_fmu.control import DesignError, dlqr_pi, lqr_pi
 from test_native_linalg import refined_gain, stabilizable
 
-NATIVE = Path(__file__).resolve().parent.parent / "fmu_src" / "native"
 A_MAGLEV = np.array([[-5.69, 1.0], [5477.53, 0.0]])
 B_MAGLEV = np.array([[0.0], [3.19]])
 CP_MAGLEV = np.array([[1.0, 0.0]])
@@ -32,9 +31,11 @@ class Gains(ctypes.Structure):
 def design(tmp_path_factory):
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: cannot build fmu_src/native/design.c")
-    out = tmp_path_factory.mktemp("design") / "design.so"
+    folder = tmp_path_factory.mktemp("design")
+    (folder / "constants.h").write_text(constants_header())      # the build's generated header
+    out = folder / "design.so"
     subprocess.run(["gcc", "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
-                    "-DINTERNAL=", "-ffp-contract=off", str(NATIVE / "design.c"),
+                    "-DINTERNAL=", "-ffp-contract=off", f"-I{folder}", str(NATIVE / "design.c"),
                     str(NATIVE / "linalg.c"), "-o", str(out), "-lm"], check=True)
     lib = ctypes.CDLL(str(out))
     lib.pi_design.restype = ctypes.c_int

@@ -23,21 +23,24 @@ def _count(n, what):
 
 def variable_table(iface):
     """Markdown: the FMU's variables in value-reference order (name, causality, type, unit,
-    start, description)."""
+    start, the values a parameter takes (from the parameter rules), description)."""
+    from ..interface.rules import domain_of
+
     kind = "controller" if iface.kind == "controller" else "plant"
     lines = [f"# {iface.model_identifier}: variables", "",
              f"The {kind} FMU of the {iface.spec.description} ({_count(iface.spec.n, 'state')}, "
              f"{_count(iface.spec.r, 'input')}, {_count(iface.spec.p, 'tracked output')}). Both flavours "
              f"(`{iface.model_identifier}.fmu`, `{iface.model_identifier}Native.fmu`) have these "
              "variables, value references and start values; generated from the table that "
-             "writes their modelDescription.", "",
-             "| vr | name | causality | type | unit | start | description |",
-             "|---|---|---|---|---|---|---|"]
+             "writes their modelDescription; the valid values are the parameter rules that "
+             "both flavours check (a value outside them: fmi2Error naming the variable).", "",
+             "| vr | name | causality | type | unit | start | valid | description |",
+             "|---|---|---|---|---|---|---|---|"]
     for vr, v in enumerate(iface.variables):
         start = "" if v.start is None else ("INF" if v.start == float("inf") else f"{v.start:.10g}") \
             if isinstance(v.start, float) else v.start
         lines.append(f"| {vr} | `{_cell(v.name)}` | {v.causality} | {v.type} | {_cell(v.unit or '')} "
-                     f"| {start} | {_cell(v.description)} |")
+                     f"| {start} | {_cell(domain_of(iface.kind, v))} | {_cell(v.description)} |")
     return "\n".join(lines) + "\n"
 
 

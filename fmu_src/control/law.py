@@ -138,6 +138,8 @@ def law_matrices(A, B, Cp, design: PIDesign, Ts, mode):
     else:
         As = np.block([[Am, Z((n, p))], [Z((p, n)), np.eye(p)]])
         Bs = np.block([[Bd @ F, Z((n, n))], [-Ts * np.eye(p), Ts * Cp]])
+    if not all(np.all(np.isfinite(M)) for M in (As, Bs, Cu, Du)):
+        raise DesignError("Ts: the law's matrices are not finite at this sample period (the model's ZOH at Ts overflows)")
     return As, Bs, Cu, Du
 
 

@@ -2,37 +2,22 @@
 
 :func:`build_controller` and :func:`build_plant` take an
 :class:`~multiscale_fmu.interface.spec.Interface` (the variable table) and the variables'
-values by value reference. The checks run in a fixed order, and the native C
-flavour (``native/design.c``) runs the same ones in the same order with the
-same messages:
-
-1. ``mode`` in 0..3, ``design`` in {0, 1};
-2. every Real parameter finite (by its name);
-3. ranges: ``Ts`` in [TS_MIN, TS_MAX], ``switch_time`` and ``ramp_time`` in
-   [0, MAX_TIME], ``reset_band`` in (0, 1);
-4. each diagonal entry of ``Q`` and ``Q_track`` >= 0, of ``R`` > 0 (by the
-   variable that sets it), and each of the three exactly symmetric;
-5. the design (:func:`design.lqr_pi` or :func:`design.dlqr_pi`), its message
-   prefixed with the variables of the model and the weights; mode 2 also the
-   tracking design from ``Q_track``.
+values by value reference (or by name). They check the values against the parameter rules
+(:mod:`.rules`: the one table both flavours check, in the same order, with the same
+messages), then build the design and the steppers; a design that fails is refused with its
+reason prefixed by the variables of the model and the weights (the native flavour's
+``native/controller.c`` does the same).
 """
-
-import math
 
 from ..control.design import dlqr_pi, lqr_pi
 from ..control.errors import DesignError
-from ..control.law import GAIN_SWITCHING, INTEGRAL_RESET, MODES, GainSwitchingLaw, IntegralResetLaw, SampledLaw
+from ..control.law import GAIN_SWITCHING, INTEGRAL_RESET, GainSwitchingLaw, IntegralResetLaw, SampledLaw
 from ..control.plant import PlantStepper
-from .spec import INFINITE_OK, MAX_DELAY, Interface, builtin_spec
+from .rules import check, num
+from .spec import Interface, builtin_spec
 
 __all__ = ["MAGLEV", "MAGLEV_SPEC", "CONTROLLER", "PLANT", "CONTROLLER_DEFAULTS", "PLANT_DEFAULTS",
-           "TS_MIN", "TS_MAX", "MAX_TIME", "build_controller", "build_plant", "num"]
-
-#: Valid range of the sample period (s): below it a step of 1 s would need more than
-#: 1e9 samples; above it nothing is sampled in any realistic run.
-TS_MIN, TS_MAX = 1e-9, 1e3
-#: Upper bound of switch_time and ramp_time (s), so sample counts stay below 2^53.
-MAX_TIME = 1e6
+           "build_controller", "build_plant", "num"]
 
 #: The paper's x-axis (eq. 22) and its FMUs with the first version's scalar names.
 MAGLEV_SPEC = builtin_spec("maglev_x")
@@ -46,11 +31,6 @@ PLANT_DEFAULTS = {v.name: v.start for v in PLANT.variables if v.causality == "pa
 #: ``design``: 0 the paper's continuous LQ design (default), 1 the discrete LQ
 #: design of the system sampled at Ts (:func:`design.dlqr_pi`), only when asked.
 CONTINUOUS, DISCRETE = 0, 1
-
-
-def num(x):
-    """A number in messages: C's ``%.17g``, so both flavours print the same text."""
-    return f"{x:.17g}" if isinstance(x, float) else str(x)
 
 
 def _values(iface, params):
@@ -68,84 +48,15 @@ def _values(iface, params):
             for v, var in zip(params, iface.variables)]
 
 
-def _check_finite(iface, values):
-    """Every Real parameter a finite number; a limit (u_max, travel) may also be +infinity."""
-    for vr, var in enumerate(iface.variables):
-        if var.causality == "parameter" and var.type == "Real":
-            value = values[vr]
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise DesignError(f"{var.name}: must be a finite number, got {num(value)}")
-            if var.targets[0][0] in INFINITE_OK:
-                if math.isnan(value) or value == -math.inf:
-                    raise DesignError(f"{var.name}: must be a number > 0 or INF (no limit), "
-                                      f"got {num(value)}")
-            elif not math.isfinite(value):
-                raise DesignError(f"{var.name}: must be a finite number, got {num(value)}")
-
-
-def _check_vector(iface, P, key, ok, what):
-    """Each entry of the vector ``key`` (by the variable that sets it) satisfies ``ok``."""
-    for i, value in enumerate(P[key]):
-        name = iface.element_name(key, i)
-        if name is not None and not ok(value):
-            raise DesignError(f"{name}: {what}, got {num(float(value))}")
-
-
-def _check_choice(P, key, choices, what):
-    if P[key] not in choices:
-        raise DesignError(f"{key}: must be {what}, got {num(P[key])}")
-
-
-def _check_diagonals(iface, P):
-    """Diagonal weights, by the variable that sets each (a fixed entry is the spec's, checked there)."""
-    for key, strict in (("Q", False), ("R", True), ("Q_track", False)):
-        M = P[key]
-        for a in range(M.shape[0]):
-            name = iface.element_name(key, a, a)
-            if name is None:
-                continue
-            if strict and not M[a, a] > 0:
-                raise DesignError(f"{name}: the LQ input weight must be > 0, got {num(float(M[a, a]))}")
-            if not strict and not M[a, a] >= 0:
-                raise DesignError(f"{name}: an LQ state weight must be >= 0, got {num(float(M[a, a]))}")
-        for a in range(M.shape[0]):
-            for b in range(a + 1, M.shape[0]):
-                if M[a, b] != M[b, a]:
-                    upper = iface.element_name(key, a, b) or f"{key}[{a + 1},{b + 1}]"
-                    lower = iface.element_name(key, b, a) or f"{key}[{b + 1},{a + 1}]"
-                    raise DesignError(f"{upper}: {key} must be symmetric, but {upper} = "
-                                      f"{num(float(M[a, b]))} and {lower} = {num(float(M[b, a]))}")
-
-
 def controller_problem(iface, params):
-    """Check the controller's parameters (steps 1-4 above); return the design problem (key -> value).
+    """Check the controller's parameters (:mod:`.rules`); return the design problem (key -> value).
 
     ``params``: values by value reference (a list) or by name (a dict; the
     others keep their start values).
     """
     values = _values(iface, params)
     P = iface.assemble(values)
-    if P["mode"] not in MODES:
-        raise DesignError(f"mode: must be one of {sorted(MODES)}, got {num(P['mode'])}")
-    if P["design"] not in (CONTINUOUS, DISCRETE):
-        raise DesignError(f"design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
-                          f"got {num(P['design'])}")
-    _check_choice(P, "anti_windup", (0, 1), "0 (off) or 1 (conditional integration)")
-    _check_finite(iface, values)
-    Ts = P["Ts"]
-    if not Ts > 0:
-        raise DesignError(f"Ts: the sample period must be > 0, got {num(float(Ts))}")
-    if not TS_MIN <= Ts <= TS_MAX:
-        raise DesignError(f"Ts: must lie in [{TS_MIN:g}, {TS_MAX:g}] s, got {num(float(Ts))}")
-    for name in ("switch_time", "ramp_time"):
-        if not 0 <= P[name] <= MAX_TIME:
-            raise DesignError(f"{name}: must lie in [0, {MAX_TIME:g}] s, got {num(float(P[name]))}")
-    if not 0.0 < P["reset_band"] < 1.0:
-        raise DesignError(f"reset_band: must lie in (0, 1), got {num(float(P['reset_band']))}")
-    _check_vector(iface, P, "u_max", lambda v: v > 0, "the command limit must be > 0 (INF: no limit)")
-    _check_vector(iface, P, "travel", lambda v: v > 0, "the reference model's travel must be > 0 "
-                  "(INF: none)")
-    _check_diagonals(iface, P)
+    check(iface, values, P)
     return P
 
 
@@ -196,19 +107,10 @@ def build_controller(iface, params):
 
 
 def plant_problem(iface, params):
-    """Check the plant's parameters; return its problem (key -> value). In this order:
-    ``delay`` in 0..MAX_DELAY, ``force_model`` in {0, 1}; every Real parameter finite (the
-    limits u_max and travel may be INF); u_max, travel > 0; res >= 0; gap, F_bias > 0."""
+    """Check the plant's parameters (:mod:`.rules`); return its problem (key -> value)."""
     values = _values(iface, params)
     P = iface.assemble(values)
-    _check_choice(P, "delay", range(MAX_DELAY + 1), f"a whole number of steps in 0..{MAX_DELAY}")
-    _check_choice(P, "force_model", (0, 1), "0 (linear) or 1 (electromagnetic)")
-    _check_finite(iface, values)
-    _check_vector(iface, P, "u_max", lambda v: v > 0, "the actuator limit must be > 0 (INF: no limit)")
-    _check_vector(iface, P, "travel", lambda v: v > 0, "the travel must be > 0 (INF: no stops)")
-    _check_vector(iface, P, "res", lambda v: v >= 0, "the sensor resolution must be >= 0 (0: off)")
-    _check_vector(iface, P, "gap", lambda v: v > 0, "the air gap must be > 0")
-    _check_vector(iface, P, "F_bias", lambda v: v > 0, "the bias force must be > 0")
+    check(iface, values, P)
     return P
 
 

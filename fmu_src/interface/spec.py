@@ -64,9 +64,10 @@ import numpy as np
 
 from ..control.errors import DesignError
 from ..control.law import MODE_TABLE
+from .rules import MAX_DELAY
 
 __all__ = ["SpecError", "Spec", "load_spec", "builtin_spec", "Var", "Interface", "NAMED_UNITS",
-           "SPEC_DIR", "CONTROLLER_KEYS", "PLANT_KEYS"]
+           "SPEC_DIR", "CONTROLLER_KEYS", "PLANT_KEYS", "loop_connections"]
 
 SPEC_DIR = Path(__file__).resolve().parent / "specs"
 
@@ -98,12 +99,8 @@ CONTROLLER_KEYS = {"A": 2, "B": 2, "Cp": 2, "Q": 2, "R": 2, "Q_track": 2, "xm0":
 PLANT_KEYS = {"A": 2, "B": 2, "x0": 1, "u": 1, "d": 1, "n": 1, "y": 1, "x": 1,
               "u_max": 1, "travel": 1, "P": 2, "res": 1, "delay": 0, "at_stop": 0,
               "force_model": 0, "gap": 1, "F_bias": 1, "G": 2}
-#: Keys whose Real parameters may be +infinity (no limit); every other Real parameter is finite.
-INFINITE_OK = {"u_max", "travel"}
 #: Default travel (hard stops at +-2.5 mm: the paper's 5 x 5 mm stage) of an output in m.
 TRAVEL_M = 2.5e-3
-#: Most communication steps of measurement delay a plant keeps.
-MAX_DELAY = 1000
 
 #: Defaults of modes 2 and 3 (Sec. III of the paper).
 SWITCHING_DEFAULTS = {"switch_time": 0.03, "ramp_time": 0.02, "reset_band": 0.02}

@@ -1,7 +1,7 @@
 /*
- * The native controller: interface/parameters.py's checks, the LQ-PI design
+ * The native controller: the parameter rules (rules.c), the LQ-PI design
  * of design.c when initialization ends, and law.py's sampled laws (modes 0-3)
- * at the sample instants t0 + j Ts inside fmi2DoStep.
+ * at the sample instants t0 + j Ts inside a communication step (model_do_step).
  *
  * Every parameter is read from its variable (model.h's Source tables), so any
  * value may be set before initialization ends, as in the Python flavour. The
@@ -18,12 +18,6 @@
 #include "design.h"
 #include "linalg.h"
 
-#define TS_MIN 1e-9          /* parameters.py's TS_MIN, TS_MAX, MAX_TIME */
-#define TS_MAX 1e3
-#define MAX_TIME 1e6
-#define MAX_SAMPLES 1e6      /* law.py's MAX_SAMPLES: samples one fmi2DoStep may take */
-#define GOVERNOR_DECAY 1e-4  /* law.py's GOVERNOR_DECAY, GOVERNOR_MAX */
-#define GOVERNOR_MAX 4000
 
 static void write_vector(State *s, const Source *src, const double *v, int n)
 {
@@ -39,35 +33,11 @@ static void outputs(State *s)
     write_vector(s, &SRC_xi, s->m.s + NX, NP);
 }
 
-/* Diagonal entries >= 0 (Q, Q_track) or > 0 (R), and exact symmetry, by the variables' names. */
-static int check_weight(const Source *src, const double *M, int strict, char *why, size_t len)
+static int all_finite(const double *v, int n)
 {
-    int n = src->rows, a, b;
-    char name[64], other[64], x[40], y[40];
-    for (a = 0; a < n; ++a) {
-        if (src->vr[a * n + a] < 0) continue;
-        entry_name(src, a * n + a, name, sizeof name);
-        if (strict && !(M[a * n + a] > 0)) {
-            snprintf(why, len, "%s: the LQ input weight must be > 0, got %s", name,
-                     number(M[a * n + a], x, sizeof x));
-            return 0;
-        }
-        if (!strict && !(M[a * n + a] >= 0)) {
-            snprintf(why, len, "%s: an LQ state weight must be >= 0, got %s", name,
-                     number(M[a * n + a], x, sizeof x));
-            return 0;
-        }
-    }
-    for (a = 0; a < n; ++a)
-        for (b = a + 1; b < n; ++b)
-            if (M[a * n + b] != M[b * n + a]) {
-                entry_name(src, a * n + b, name, sizeof name);
-                entry_name(src, b * n + a, other, sizeof other);
-                snprintf(why, len, "%s: %s must be symmetric, but %s = %s and %s = %s", name,
-                         src->key, name, number(M[a * n + b], x, sizeof x), other,
-                         number(M[b * n + a], y, sizeof y));
-                return 0;
-            }
+    int k;
+    for (k = 0; k < n; ++k)
+        if (!isfinite(v[k])) return 0;
     return 1;
 }
 
@@ -146,44 +116,19 @@ int model_exit_initialization(State *s, char *why, size_t len)
     PIGains g, t;
     double Ts, times[2];
     int mode, design, i, j, k;
-    char x[40], body[560];
-    const char *time_names[2] = {"switch_time", "ramp_time"};
+    char body[560];
 
-    /* Check the parameters, each by its name (parameters.py's controller_problem) */
+    /* Check the parameters against the rules (interface/rules.py, generated into model.h) */
+    if (!check_rules(s, body, sizeof body)) {
+        snprintf(why, len, "invalid parameter: %s", body);
+        return 0;
+    }
     mode = (int)source_value(s, &SRC_mode);
     design = (int)source_value(s, &SRC_design);
-    body[0] = '\0';
-    if (mode < 0 || mode > 3)
-        snprintf(body, sizeof body, "mode: must be one of [0, 1, 2, 3], got %d", mode);
-    else if (design != 0 && design != 1)
-        snprintf(body, sizeof body, "design: must be 0 (continuous LQ) or 1 (discrete LQ at Ts), "
-                 "got %d", design);
-    else if ((int)source_value(s, &SRC_anti_windup) != 0 && (int)source_value(s, &SRC_anti_windup) != 1)
-        snprintf(body, sizeof body, "anti_windup: must be 0 (off) or 1 (conditional integration), "
-                 "got %d", (int)source_value(s, &SRC_anti_windup));
-    else
-        check_finite_parameters(s, body, sizeof body);
     Ts = source_value(s, &SRC_Ts);
     times[0] = source_value(s, &SRC_switch_time);
     times[1] = source_value(s, &SRC_ramp_time);
-    if (!body[0] && !(Ts > 0))
-        snprintf(body, sizeof body, "Ts: the sample period must be > 0, got %s", number(Ts, x, sizeof x));
-    else if (!body[0] && !(Ts >= TS_MIN && Ts <= TS_MAX))
-        snprintf(body, sizeof body, "Ts: must lie in [%g, %g] s, got %s", TS_MIN, TS_MAX,
-                 number(Ts, x, sizeof x));
-    for (k = 0; k < 2 && !body[0]; ++k)
-        if (!(times[k] >= 0 && times[k] <= MAX_TIME))
-            snprintf(body, sizeof body, "%s: must lie in [0, %g] s, got %s", time_names[k], MAX_TIME,
-                     number(times[k], x, sizeof x));
     m->reset_band = source_value(s, &SRC_reset_band);
-    if (!body[0] && !(m->reset_band > 0.0 && m->reset_band < 1.0))
-        snprintf(body, sizeof body, "reset_band: must lie in (0, 1), got %s",
-                 number(m->reset_band, x, sizeof x));
-    if (!body[0])
-        check_vector(s, &SRC_u_max, 1, "the command limit must be > 0 (INF: no limit)", body, sizeof body);
-    if (!body[0])
-        check_vector(s, &SRC_travel, 1, "the reference model's travel must be > 0 (INF: none)", body,
-                     sizeof body);
     source_values(s, &SRC_A, A);
     source_values(s, &SRC_B, B);
     source_values(s, &SRC_Cp, Cp);
@@ -191,13 +136,6 @@ int model_exit_initialization(State *s, char *why, size_t len)
     source_values(s, &SRC_R, R);
     source_values(s, &SRC_Q_track, Qt);
     source_values(s, &SRC_xm0, xm0);
-    if (!body[0] && check_weight(&SRC_Q, Q, 0, body, sizeof body) &&
-        check_weight(&SRC_R, R, 1, body, sizeof body))
-        check_weight(&SRC_Q_track, Qt, 0, body, sizeof body);
-    if (body[0]) {
-        snprintf(why, len, "invalid parameter: %s", body);
-        return 0;
-    }
 
     /* Design: the main gains, and mode 2's tracking gains */
     g.K_C = K_C; g.K_I = K_I; g.N_x = N_x; g.N_u = N_u;
@@ -206,14 +144,18 @@ int model_exit_initialization(State *s, char *why, size_t len)
     if (mode == 2 && !design_of(A, B, Cp, Qt, &SRC_Q_track, R, Ts, design, &t, why, len)) return 0;
 
     /* The law's matrices at Ts */
-    if (!zoh(NX, NU, A, B, Ts, Ad, Bd) || !law_matrices(NX, NU, NP, Ad, Bd, Cp, &g, Ts, mode, m->M)) {
-        snprintf(why, len, "invalid parameter: Ts: the law's matrices could not be computed");
+    if (!zoh(NX, NU, A, B, Ts, Ad, Bd) || !law_matrices(NX, NU, NP, Ad, Bd, Cp, &g, Ts, mode, m->M)
+        || !all_finite(m->M, (NU + NS) * (NS + NW))) {
+        snprintf(why, len, "invalid parameter: Ts: the law's matrices are not finite at this "
+                 "sample period (the model's ZOH at Ts overflows)");
         return 0;
     }
     memset(m->T, 0, sizeof m->T);
     if (mode == 2) {
-        if (!law_matrices(NX, NU, NP, Ad, Bd, Cp, &t, Ts, 0, Tfull)) {
-            snprintf(why, len, "invalid parameter: Ts: the law's matrices could not be computed");
+        if (!law_matrices(NX, NU, NP, Ad, Bd, Cp, &t, Ts, 0, Tfull) ||
+            !all_finite(Tfull, (NU + NS) * (NS + NW))) {
+            snprintf(why, len, "invalid parameter: Ts: the law's matrices are not finite at this "
+                     "sample period (the model's ZOH at Ts overflows)");
             return 0;
         }
         memcpy(m->T, Tfull, sizeof m->T);          /* its first NU rows: [Cu, Du] */
@@ -524,7 +466,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
     if (!read_inputs(s, &SRC_r, w, why, len) || !read_inputs(s, &SRC_y, w + NP, why, len))
         return 0;
     if (m->t_sample < end && (end - m->t_sample) / m->Ts > MAX_SAMPLES) {
-        snprintf(why, len, "fmi2DoStep: a step of %g s needs %.0f samples at Ts = %g s, more than "
+        snprintf(why, len, "a step of %g s needs %.0f samples at Ts = %g s, more than "
                  "the bound of %g per step: use shorter communication steps", h,
                  ceil((end - m->t_sample) / m->Ts), m->Ts, MAX_SAMPLES);
         return 0;
@@ -547,7 +489,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
         for (k = 0; k < NU; ++k)
             if (!isfinite(m->u[k])) {
                 char x[40];
-                snprintf(why, len, "fmi2DoStep: the command %s is not finite (%s): the inputs are "
+                snprintf(why, len, "the command %s is not finite (%s): the inputs are "
                          "too large for this design", VARS[SRC_u.vr[k]].name,
                          number(m->u[k], x, sizeof x));
                 /* refused, and nothing of the step kept: the state is the one before it */

@@ -11,11 +11,12 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "constants.h"
 #include "design.h"
 #include "linalg.h"
 
-#define RTOL 1e-10     /* design.py's RTOL: rank, definiteness and stability checks */
-#define MARGIN 1e-9    /* design.py's MARGIN: slowest pole >= MARGIN x fastest */
+#define RTOL DESIGN_RTOL       /* rank, definiteness and stability checks */
+#define MARGIN DESIGN_MARGIN   /* slowest pole >= MARGIN x fastest */
 
 static double maxabs(int n, const double *a)
 {

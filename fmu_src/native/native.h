@@ -38,6 +38,20 @@ typedef struct {
     const char *key;          /* its name in the design problem, e.g. "Q" */
 } Source;
 
+/* A parameter rule (interface/rules.py's Rule, generated into model.h's RULES): a choice of
+ * an Integer (low..high), a range of each entry of a Real key (an end open where open_*;
+ * +INF allowed where infinite), or an LQ weight matrix (diagonal in the range, off-diagonal
+ * within +-high, exactly symmetric). The refusal: "<variable>: <text>, got <value>". */
+enum { RULE_CHOICE, RULE_RANGE, RULE_WEIGHT };
+
+typedef struct {
+    const Source *src;
+    int kind;
+    double low, high;
+    int open_low, open_high, infinite;
+    const char *text;
+} Rule;
+
 #if defined(MODEL_CONTROLLER)
 #include "controller_state.h"
 #else
@@ -76,10 +90,10 @@ INTERNAL const char *number(double x, char *buf, size_t len);
 /* Every Real parameter finite (a limit: > 0 or +INF)? Else 0 and "<name>: must be a finite
  * number, got <x>" (a limit: "<name>: must be a number > 0 or INF (no limit), got <x>"). */
 INTERNAL int check_finite_parameters(const State *s, char *why, size_t len);
-/* The values of the inputs of src; 0 and "fmi2DoStep: inputs must be finite, got ..." if one is not. */
+/* The values of the inputs of src; 0 and "inputs must be finite, got ..." if one is not. */
 INTERNAL int read_inputs(const State *s, const Source *src, double *out, char *why, size_t len);
-/* Each set entry of a vector Source satisfies ok (1: > 0, 2: >= 0)? Else 0 and "<name>: <what>, got <x>". */
-INTERNAL int check_vector(const State *s, const Source *src, int ok, const char *what, char *why,
-                          size_t len);
+/* The parameter rules (rules.c): 1 if every parameter passes RULES, else 0 and the first
+ * refusal in why, as interface/rules.py's check() gives it. */
+INTERNAL int check_rules(const State *s, char *why, size_t len);
 
 #endif

@@ -4,7 +4,7 @@
  * the step size changes; force_model 1: the electromagnetic law of plant.py's em_force,
  * classical RK4 in ceil(h rho(A) / RK4_STEP) substeps. Then the travel stops (projection
  * onto the contact), the delay line and the sensor resolution. Every parameter may be set
- * before initialization ends; the checks and messages are parameters.py's plant_problem.
+ * before initialization ends; the checks are the parameter rules (rules.c).
  */
 #include <math.h>
 #include <stdio.h>
@@ -14,7 +14,6 @@
 #include "design.h"
 #include "linalg.h"
 
-#define RK4_STEP 0.01        /* plant.py's RK4_STEP */
 
 static const double *delayed(const ModelState *m)
 {
@@ -43,17 +42,7 @@ int model_exit_initialization(State *s, char *why, size_t len)
     int delay = (int)source_value(s, &SRC_delay), fm = (int)source_value(s, &SRC_force_model);
     int i, j, k;
     body[0] = '\0';
-    if (delay < 0 || delay > MAX_DELAY)
-        snprintf(body, sizeof body, "delay: must be a whole number of steps in 0..%d, got %d",
-                 MAX_DELAY, delay);
-    else if (fm != 0 && fm != 1)
-        snprintf(body, sizeof body, "force_model: must be 0 (linear) or 1 (electromagnetic), got %d", fm);
-    else if (check_finite_parameters(s, body, sizeof body) &&
-             check_vector(s, &SRC_u_max, 1, "the actuator limit must be > 0 (INF: no limit)", body, sizeof body) &&
-             check_vector(s, &SRC_travel, 1, "the travel must be > 0 (INF: no stops)", body, sizeof body) &&
-             check_vector(s, &SRC_res, 2, "the sensor resolution must be >= 0 (0: off)", body, sizeof body) &&
-             check_vector(s, &SRC_gap, 1, "the air gap must be > 0", body, sizeof body))
-        check_vector(s, &SRC_F_bias, 1, "the bias force must be > 0", body, sizeof body);
+    check_rules(s, body, sizeof body);
     if (body[0]) {
         snprintf(why, len, "invalid parameter: %s", body);
         return 0;
@@ -204,7 +193,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
         double ratio = 0.0;
         char v[40];
         if (!rk4(m, u, d, h, x, &closed, &ratio)) {
-            snprintf(why, len, "fmi2DoStep: force_model 1: the air gap of actuator %d closed in "
+            snprintf(why, len, "force_model 1: the air gap of actuator %d closed in "
                      "the step (g/gap = %s): the stage hit the magnet (travel beyond the gap)",
                      closed + 1, number(ratio, v, sizeof v));
             return 0;
@@ -212,7 +201,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
     } else {
         if (!m->have_zoh || m->h != h) {
             if (!zoh(NX, NU, m->A, m->B, h, m->Ad, m->Bd)) {
-                snprintf(why, len, "fmi2DoStep: the ZOH of a step of %g s could not be computed", h);
+                snprintf(why, len, "the ZOH of a step of %g s could not be computed", h);
                 return 0;
             }
             m->h = h;
@@ -228,7 +217,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
     for (i = 0; i < NX; ++i)
         if (!isfinite(x[i])) {
             char v[40];
-            snprintf(why, len, "fmi2DoStep: the state %s is not finite after the step (%s): the step "
+            snprintf(why, len, "the state %s is not finite after the step (%s): the step "
                      "of %g s is too long for this plant, or its input too large",
                      VARS[SRC_x.vr[i]].name, number(x[i], v, sizeof v), h);
             m->have_zoh = 0;

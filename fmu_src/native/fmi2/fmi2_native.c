@@ -23,7 +23,6 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#define MODEL_DEFINE_TABLES
 #include "model.h"
 #include "fmi2_states.h"
 
@@ -106,95 +105,6 @@ static int find(fmi2ValueReference vr, char type)
 {
     if (vr >= (fmi2ValueReference)N_VARS || VARS[vr].type != type) return -1;
     return VARS[vr].slot;
-}
-
-/* ---- the design problem from the variables (native.h) -------------------------- */
-
-static double value_of(const State *s, int vr)
-{
-    return VARS[vr].type == 'R' ? s->R[VARS[vr].slot] : (double)s->I[VARS[vr].slot];
-}
-
-void source_values(const State *s, const Source *src, double *out)
-{
-    int k;
-    for (k = 0; k < src->rows * src->cols; ++k)
-        out[k] = src->vr[k] >= 0 ? value_of(s, src->vr[k]) : src->base[k];
-}
-
-double source_value(const State *s, const Source *src)
-{
-    return src->vr[0] >= 0 ? value_of(s, src->vr[0]) : src->base[0];
-}
-
-const char *entry_name(const Source *src, int k, char *buf, size_t len)
-{
-    if (src->vr[k] >= 0) snprintf(buf, len, "%s", VARS[src->vr[k]].name);
-    else snprintf(buf, len, "%s[%d,%d]", src->key, k / src->cols + 1, k % src->cols + 1);
-    return buf;
-}
-
-const char *number(double x, char *buf, size_t len)
-{
-    if (isnan(x)) snprintf(buf, len, "nan");
-    else if (isinf(x)) snprintf(buf, len, "%s", x > 0 ? "inf" : "-inf");
-    else snprintf(buf, len, "%.17g", x);
-    return buf;
-}
-
-int check_finite_parameters(const State *s, char *why, size_t len)
-{
-    int k;
-    char x[40];
-    for (k = 0; k < N_VARS; ++k) {
-        double v = s->R[VARS[k].slot];
-        if (VARS[k].type != 'R' || VARS[k].causality != CAUS_PARAMETER) continue;
-        if (VARS[k].limit && (isnan(v) || v == -INFINITY)) {
-            snprintf(why, len, "%s: must be a number > 0 or INF (no limit), got %s", VARS[k].name,
-                     number(v, x, sizeof x));
-            return 0;
-        }
-        if (!VARS[k].limit && !isfinite(v)) {
-            snprintf(why, len, "%s: must be a finite number, got %s", VARS[k].name,
-                     number(v, x, sizeof x));
-            return 0;
-        }
-    }
-    return 1;
-}
-
-int check_vector(const State *s, const Source *src, int ok, const char *what, char *why, size_t len)
-{
-    double v[NX > NU ? (NX > NP ? NX : NP) : (NU > NP ? NU : NP)];
-    char x[40];
-    int k;
-    source_values(s, src, v);
-    for (k = 0; k < src->rows * src->cols; ++k)
-        if (src->vr[k] >= 0 && !(ok == 1 ? v[k] > 0 : v[k] >= 0)) {
-            snprintf(why, len, "%s: %s, got %s", VARS[src->vr[k]].name, what, number(v[k], x, sizeof x));
-            return 0;
-        }
-    return 1;
-}
-
-int read_inputs(const State *s, const Source *src, double *out, char *why, size_t len)
-{
-    int k, n = src->rows * src->cols, bad = 0;
-    for (k = 0; k < n; ++k) {
-        out[k] = s->R[VARS[src->vr[k]].slot];
-        if (!isfinite(out[k])) bad = 1;
-    }
-    if (bad) {
-        size_t used;
-        char x[40];
-        snprintf(why, len, "fmi2DoStep: inputs must be finite, got ");
-        for (k = 0; k < n; ++k) {
-            used = strlen(why);
-            snprintf(why + used, len - used, "%s%s = %s", k ? ", " : "", VARS[src->vr[k]].name,
-                     number(out[k], x, sizeof x));
-        }
-    }
-    return !bad;
 }
 
 /* ---- lifecycle --------------------------------------------------------------- */
@@ -437,7 +347,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
         return failf(in, "fmi2DoStep: expected currentCommunicationPoint = %.17g, got %.17g",
                      in->st.t_next, t);
     }
-    if (!model_do_step(&in->st, t, h, why, sizeof why)) return fail(in, why);
+    if (!model_do_step(&in->st, t, h, why, sizeof why)) return failf(in, "fmi2DoStep: %s", why);
     in->st.t_next = t + h;
     return fmi2OK;
 }
