@@ -210,3 +210,35 @@ def test_switch_time_rounds_half_up_in_both_flavours(fmu_dir):
     assert sample_count(5e-4, 2e-4) == 3
     for res in runs.values():
         assert np.allclose(res["controller.u"], runs["python"]["controller.u"], rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("spec", [None, "flexible_axis"])
+def test_the_native_flavour_builds_without_pythonfmu(tmp_path, spec):
+    """The native FMUs need nothing of the Python flavour: built in a process where pythonfmu
+    cannot be imported, they validate, run, and their modelDescription is the writer's of both
+    flavours (the same variables as the Python FMU's)."""
+    import sys
+
+    from multiscale_fmu.interface import CONTROLLER
+    from multiscale_fmu.interface.spec import SPEC_DIR
+
+    args = ["--flavour", "native", "build", "--out", str(tmp_path)]
+    if spec:
+        args += ["--spec", str(SPEC_DIR / f"{spec}.json")]
+    code = ("import sys; sys.modules['pythonfmu'] = None\n"        # import pythonfmu: ImportError
+            "from multiscale_fmu.harness.cli import main\n"
+            f"sys.exit(main({args!r}))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    fmus = sorted(p.name for p in tmp_path.glob("*.fmu"))
+    stem = "FlexibleAxis" if spec else None
+    expected = [f"{stem}ControllerNative.fmu", f"{stem}PlantNative.fmu"] if spec else [
+        "MaglevPlantNative.fmu", "MultiscaleControllerNative.fmu"]
+    assert fmus == sorted(expected)
+    for name in fmus:
+        assert validate_fmu(str(tmp_path / name)) == []
+    if spec is None:
+        md = read_model_description(str(tmp_path / "MultiscaleControllerNative.fmu"))
+        assert [v.name for v in md.modelVariables] == [v.name for v in CONTROLLER.variables]
+        res = simulate(Scenario(duration=0.05, flavour="native"), tmp_path)
+        assert np.all(np.isfinite(res["plant.x_pos"])) and res["plant.x_pos"][-1] > 0

@@ -290,7 +290,7 @@ def test_a_refused_step_keeps_nothing_of_it(fmu_dir, name):
         a, b = f.serialize_state(state), f.serialize_state(after)
         if name == "MultiscaleController":          # the model's part (JSON) is the one before
             import json
-            part = lambda raw: json.loads(raw[raw.index(b"{"):])["internal"]  # noqa: E731
+            part = lambda raw: json.loads(raw[raw.index(b'{"'):])["internal"]  # noqa: E731
             assert part(a) == part(b)
         # the saved states differ only by the state machine's state and the failure's text
         assert b.count(b"the command u is not finite") == 1 and a.count(b"not finite") == 0

@@ -48,38 +48,43 @@ def _validate(fmu):
     return fmu
 
 
-def build(out_dir, native=False, spec=None, win64=None):
+def build(out_dir, native=False, spec=None, win64=None, python=True):
     """Build, complete, validate and smoke-run the FMUs into ``out_dir``; return the files written.
 
-    ``spec``: a spec file (JSON, :mod:`multiscale_fmu.interface.spec`); then both flavours
-    are built. ``win64``: also a win64 binary of the native FMUs (default:
-    when mingw-w64 is installed).
+    ``python``: the Python flavour (pythonfmu); ``native``: the native C flavour too (with a
+    ``spec`` both flavours are built unless ``python`` is False); ``python=False`` builds the
+    native flavour alone, which needs neither pythonfmu nor anything of the Python flavour.
+    ``spec``: a spec file (JSON, :mod:`multiscale_fmu.interface.spec`). ``win64``: also a win64
+    binary of the native FMUs (default: when mingw-w64 is installed).
     """
     (controller, plant), raw = _interfaces(spec)
     from ..interface.spec import loop_connections
 
     from .docs import variable_table
     from .native import build_native
-    from .python_fmu import build_python_fmu, compile_shim
     from .smoke import smoke_run
     from .ssp import write_ssp
 
-    native = native or spec is not None
+    native = native or spec is not None or not python
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     built, pairs = [], {}
     with tempfile.TemporaryDirectory(prefix="build_fmu_") as tmp:
-        shim = compile_shim(tmp)
         for iface in (controller, plant):
-            fmu = _validate(build_python_fmu(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
-            built.append(fmu)
             table = out_dir / f"{iface.model_identifier}.variables.md"
             table.write_text(variable_table(iface))
             built.append(table)
-            pairs.setdefault("", {})[iface.kind] = fmu
+        if python:
+            from .python_fmu import build_python_fmu, compile_shim
+
+            shim = compile_shim(tmp)
+            for iface in (controller, plant):
+                fmu = _validate(build_python_fmu(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
+                built.append(fmu)
+                pairs.setdefault("", {})[iface.kind] = fmu
         if native:
             for iface in (controller, plant):
-                fmu = _validate(build_native(iface, pairs[""][iface.kind], out_dir, tmp, win64=win64))
+                fmu = _validate(build_native(iface, out_dir, tmp, win64=win64))
                 built.append(fmu)
                 pairs.setdefault("Native", {})[iface.kind] = fmu
 

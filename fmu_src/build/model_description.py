@@ -1,30 +1,37 @@
-"""Completing pythonfmu's modelDescription.xml, and the native flavour's variant of it.
+"""The modelDescription.xml of an FMU, written from its variable table: one writer, both flavours.
 
-pythonfmu 0.7 writes no units, no InitialUnknowns and Outputs with implied
-dependencies on every input. :func:`complete` adds, from the FMU's
-:class:`~multiscale_fmu.interface.spec.Interface`:
+:func:`model_description` makes the whole FMI 2.0 co-simulation description from an
+:class:`~multiscale_fmu.interface.spec.Interface`: the variables in value-reference order
+(their causality, variability, initial, type, start, unit and description), the
+UnitDefinitions of the units they use, the log categories, the DefaultExperiment (5 kHz), and
+the ModelStructure:
 
-* UnitDefinitions and the ``unit`` of every Real;
-* ModelStructure/Outputs with ``dependencies=""``: in co-simulation the
-  outputs change only in fmi2DoStep, no output depends directly on an input;
-* ModelStructure/InitialUnknowns with their real dependencies, the parameters
-  (and for a plant the noise inputs) each one is computed from when
-  initialization ends. No controller output depends on an input then, so an
-  importer that sorts the initialization (OMSimulator) sees no algebraic loop
-  between controller and plant.
+* Outputs with ``dependencies=""``: in co-simulation the outputs change only in fmi2DoStep,
+  no output depends directly on an input;
+* InitialUnknowns with their real dependencies, the parameters (and for a plant the noise
+  inputs) each one is computed from when initialization ends. No controller output depends
+  on an input then, so an importer that sorts the initialization (OMSimulator) sees no
+  algebraic loop between controller and plant.
+
+The flavours differ only in the capabilities: the Python flavour needs an execution tool (a
+Python with numpy and scipy); the native one lists its ``sources/``. pythonfmu is not needed
+to write either (its own description of the Python FMU is replaced by this one).
 """
 
+import math
+import time
 import xml.etree.ElementTree as ET
 
-__all__ = ["complete", "native_variant", "ORDER"]
+__all__ = ["model_description", "LOG_CATEGORIES", "DEFAULT_EXPERIMENT"]
 
-#: FMI 2.0 schema order of the children of fmiModelDescription.
-ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
-         "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
-         "ModelStructure")
-
-#: Python's spellings of the special doubles -> xs:double's (a limit's start value is INF).
-_XS_DOUBLE = {"inf": "INF", "-inf": "-INF", "nan": "NaN"}
+#: The log categories both flavours log under.
+LOG_CATEGORIES = (("logStatusWarning", "Log messages with fmi2Warning status."),
+                  ("logStatusDiscard", "Log messages with fmi2Discard status."),
+                  ("logStatusError", "Log messages with fmi2Error status."),
+                  ("logStatusFatal", "Log messages with fmi2Fatal status."),
+                  ("logAll", "Log all messages."))
+#: startTime, stopTime of the DefaultExperiment; its stepSize is the controller's Ts.
+DEFAULT_EXPERIMENT = (0.0, 0.1)
 #: Keys of the design problem the controller's calculated parameters depend on.
 _DESIGN_KEYS = {"A", "B", "Cp", "Q", "R", "Ts", "design"}
 
@@ -41,30 +48,73 @@ def _initial_dependencies(iface, var):
                   if any(wanted(t) for t in other.targets))
 
 
-def complete(xml_bytes, iface):
-    """The modelDescription with units, ModelStructure and element order fixed (bytes)."""
-    root = ET.fromstring(xml_bytes)
-    variables = {v.name: v for v in iface.variables}
+def _number(value, type_):
+    """A start value as xs:double / xs:int / xs:boolean text (a limit's INF as xs:double's INF)."""
+    if type_ == "Boolean":
+        return "true" if value else "false"
+    if type_ == "Integer":
+        return str(int(value))
+    value = float(value)
+    if math.isinf(value):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
 
-    # Units: a UnitDefinitions element and the unit attribute of every Real
-    used = set()
-    svs = root.find("ModelVariables").findall("ScalarVariable")
-    for sv in svs:
-        var = variables[sv.get("name")]
-        real = sv.find("Real")
-        if real is not None and var.unit:
-            real.set("unit", var.unit)
-            used.add(var.unit)
-        if real is not None and real.get("start") in _XS_DOUBLE:      # Python's 'inf': xs:double's INF
-            real.set("start", _XS_DOUBLE[real.get("start")])
-    unit_defs = ET.Element("UnitDefinitions")
-    for name in sorted(used):
-        unit = ET.SubElement(unit_defs, "Unit", name=name)
-        ET.SubElement(unit, "BaseUnit", {k: str(v) for k, v in iface.units[name].items()})
-    root.append(unit_defs)
 
-    # ModelStructure
-    root.remove(root.find("ModelStructure"))
+def model_description(iface, flavour, guid, version, sources=()):
+    """modelDescription.xml (bytes) of ``iface``'s FMU in ``flavour`` ("python" or "native"):
+    model identifier ``<identifier>`` or ``<identifier>Native``; ``sources``: the native
+    flavour's C files (its SourceFiles)."""
+    if flavour not in ("python", "native"):
+        raise ValueError(f"flavour must be python or native, got {flavour!r}")
+    native = flavour == "native"
+    ident = iface.model_identifier + ("Native" if native else "")
+    description = iface.description + (" (native C, designs when initialization ends)" if native else "")
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": ident, "guid": guid, "description": description,
+        "author": "multiscale-fmu project", "version": version,
+        "generationTool": f"multiscale-fmu {version}",
+        "generationDateAndTime": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0"})
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": ident, "needsExecutionTool": "false" if native else "true",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    if sources:
+        files = ET.SubElement(cs, "SourceFiles")
+        for f in sources:
+            ET.SubElement(files, "File", name=f)
+
+    used = sorted({v.unit for v in iface.variables if v.type == "Real" and v.unit})
+    units = ET.SubElement(root, "UnitDefinitions")
+    for name in used:
+        unit = ET.SubElement(units, "Unit", name=name)
+        ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in iface.units[name].items()})
+    categories = ET.SubElement(root, "LogCategories")
+    for name, text in LOG_CATEGORIES:
+        ET.SubElement(categories, "Category", name=name, description=text)
+    start, stop = DEFAULT_EXPERIMENT
+    ET.SubElement(root, "DefaultExperiment", startTime=repr(start), stopTime=repr(stop),
+                  stepSize=repr(float(iface.spec.Ts)))
+
+    variables = ET.SubElement(root, "ModelVariables")
+    for vr, var in enumerate(iface.variables):
+        attrs = {"name": var.name, "valueReference": str(vr), "description": var.description,
+                 "causality": var.causality, "variability": var.variability}
+        if var.causality == "parameter":
+            attrs["initial"] = "exact"
+        elif var.causality in ("output", "calculatedParameter"):
+            attrs["initial"] = "calculated"
+        sv = ET.SubElement(variables, "ScalarVariable", attrs)
+        typed = {}
+        if var.causality in ("parameter", "input") and var.start is not None:
+            typed["start"] = _number(var.start, var.type)
+        if var.type == "Real" and var.unit:
+            typed["unit"] = var.unit
+        ET.SubElement(sv, var.type, typed)
+
     structure = ET.SubElement(root, "ModelStructure")
     outputs = [vr for vr, v in enumerate(iface.variables) if v.causality == "output"]
     initial = [vr for vr, v in enumerate(iface.variables)
@@ -79,27 +129,5 @@ def complete(xml_bytes, iface):
             deps = _initial_dependencies(iface, iface.variables[vr])
             ET.SubElement(node, "Unknown", index=str(vr + 1),
                           dependencies=" ".join(str(d + 1) for d in deps))
-
-    root[:] = sorted(root, key=lambda el: ORDER.index(el.tag))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
-
-def native_variant(md_bytes, model_identifier, guid, sources):
-    """The Python FMU's modelDescription as the native flavour's: same variables, a source FMU."""
-    root = ET.fromstring(md_bytes)
-    root.set("modelName", model_identifier)
-    root.set("guid", guid)
-    root.set("generationTool", "multiscale-fmu build_fmu.py --native")
-    root.set("description", root.get("description") + " (native C, designs when initialization ends)")
-    cs = root.find("CoSimulation")
-    for key, value in (("modelIdentifier", model_identifier), ("needsExecutionTool", "false"),
-                       ("canHandleVariableCommunicationStepSize", "true"),
-                       ("canBeInstantiatedOnlyOncePerProcess", "false"),
-                       ("canGetAndSetFMUstate", "true"), ("canSerializeFMUstate", "true")):
-        cs.set(key, value)
-    files = ET.SubElement(cs, "SourceFiles")
-    for f in sources:
-        ET.SubElement(files, "File", name=f)
-    ET.indent(root)
-    return root, ET.tostring(root, encoding="UTF-8", xml_declaration=True)

@@ -13,14 +13,13 @@ import math
 import shutil
 import subprocess
 import uuid
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from .archive import Archive
 from .errors import BuildError
-from .model_description import native_variant
+from .model_description import model_description
 from .paths import SRC, fmi_headers
 
 __all__ = ["model_header", "constants_header", "build_native", "native_sources", "MINGW"]
@@ -146,7 +145,7 @@ def model_header(iface, guid):
     return "\n".join(lines)
 
 
-def native_sources(iface, md_root, guid, folder):
+def native_sources(iface, guid, folder):
     """Write ``sources/`` of a native FMU into ``folder``; return the .c file names."""
     folder.mkdir(parents=True, exist_ok=True)
     for f in SOURCES[iface.kind] + HEADERS[iface.kind]:
@@ -168,17 +167,18 @@ def _compile(compiler, src, sources, out, extra):
     return out
 
 
-def build_native(iface, python_fmu, out_dir, workdir, win64=None):
-    """``<id>Native.fmu`` with the Python FMU's interface; win64 too if ``win64`` (default: if
+def build_native(iface, out_dir, workdir, win64=None):
+    """``<id>Native.fmu``: the interface's FMU in C; win64 too if ``win64`` (default: if
     mingw-w64 is installed)."""
+    from .. import __version__
+
     if win64 is None:
         win64 = shutil.which(MINGW) is not None
     ident = f"{iface.model_identifier}Native"
     guid = "{" + str(uuid.uuid4()) + "}"
-    with zipfile.ZipFile(python_fmu) as z:
-        root, md = native_variant(z.read("modelDescription.xml"), ident, guid, SOURCES[iface.kind])
+    md = model_description(iface, "native", guid, __version__, SOURCES[iface.kind])
     src = Path(workdir) / ident / "sources"
-    sources = native_sources(iface, root, guid, src)
+    sources = native_sources(iface, guid, src)
     binaries = {"linux64": _compile("gcc", src, sources, Path(workdir) / f"{ident}.so",
                                     ["-fPIC", "-lm"])}
     if win64:

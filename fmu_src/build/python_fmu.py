@@ -6,20 +6,21 @@
 2. its binary is replaced by the shim ``shim/fmi2_shim.c`` (compiled here with
    gcc; it forwards to pythonfmu's library, shipped beside it, and fixes its
    error statuses, logging and resource handling);
-3. the modelDescription is completed (:mod:`.model_description`).
+3. the modelDescription is ours (:mod:`.model_description`, the writer of both flavours):
+   pythonfmu's own has no units, no InitialUnknowns and Integers without variability.
 """
 
 import shutil
 import subprocess
 import sys
 import sysconfig
-import xml.etree.ElementTree as ET
+import uuid
 import zipfile
 from pathlib import Path
 
 from .archive import Archive
 from .errors import BuildError
-from .model_description import complete
+from .model_description import model_description
 from .paths import PLATFORM, SRC, fmi_headers
 
 __all__ = ["compile_shim", "build_python_fmu", "python_env", "INNER_LIBRARY"]
@@ -106,7 +107,7 @@ def python_env(guid):
     return f"guid={guid}\nlibpython={lib}\nhome={sys.base_prefix}\npath={':'.join(paths)}\n"
 
 
-def _repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
+def _repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes, guid):
     """Write ``out_fmu``: pythonfmu's archive with our binaries and modelDescription."""
     inner = None
     with zipfile.ZipFile(raw_fmu) as zin, Archive(out_fmu) as zout:
@@ -124,7 +125,6 @@ def _repack(raw_fmu, out_fmu, model_identifier, shim, md_bytes):
         zout.add(f"binaries/{PLATFORM}/{INNER_LIBRARY}", inner)
         zout.add_file(f"binaries/{PLATFORM}/{model_identifier}.so", shim)
         zout.add("modelDescription.xml", md_bytes)
-        guid = ET.fromstring(md_bytes).get("guid")
         zout.add("resources/python_env.txt", python_env(guid))
 
 
@@ -139,8 +139,10 @@ def build_python_fmu(iface, spec, out_dir, workdir, shim):
     raw = FmuBuilder.build_FMU(script, dest=workdir / "raw", project_files=[package],
                                canHandleVariableCommunicationStepSize=True,
                                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-    with zipfile.ZipFile(raw) as z:
-        md = complete(z.read("modelDescription.xml"), iface)
+    from .. import __version__
+
+    guid = "{" + str(uuid.uuid4()) + "}"
+    md = model_description(iface, "python", guid, __version__)
     fmu = Path(out_dir) / f"{iface.model_identifier}.fmu"
-    _repack(raw, fmu, iface.model_identifier, shim, md)
+    _repack(raw, fmu, iface.model_identifier, shim, md, guid)
     return fmu

@@ -21,7 +21,6 @@ from pathlib import Path
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu import Boolean, Integer, Real, String
-from pythonfmu.default_experiment import DefaultExperiment
 
 from ..control.law import SampleClock
 from ..control.plant import GapClosed, NonFiniteState
@@ -30,7 +29,7 @@ from .sharing import check_shared_copy
 
 
 __all__ = ["slave_class", "controller_class", "plant_class", "hold_module_globals", "TableSlave",
-           "DEFAULT_EXPERIMENT", "AUTHOR"]
+           "AUTHOR"]
 
 
 class InvalidInput(ValueError):
@@ -61,8 +60,6 @@ def hold_module_globals(namespace):
     """
     _HELD.append(namespace)
 
-#: Communication step size and stop time of the DefaultExperiment (5 kHz).
-DEFAULT_EXPERIMENT = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=2e-4)
 
 
 def _initial(var):
@@ -77,7 +74,6 @@ class TableSlave(Fmi2Slave):
     """Base class of the slaves: registers ``INTERFACE``'s variables and checks the protocol."""
 
     INTERFACE = None
-    default_experiment = DEFAULT_EXPERIMENT
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
