@@ -57,11 +57,14 @@ from .errors import DesignError
 from .kernel import matvec
 from .plant import as_matrix, check_period, check_plant, zoh
 
-__all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES",
+__all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES", "LIMIT_KEYS",
            "MODE_TABLE", "law_matrices", "sample_count", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
 
 #: Most samples one communication step may take (a bound on the work of one fmi2DoStep).
 MAX_SAMPLES = 1e6
+#: The keyword arguments of the laws that limit the command (the design problem's keys of the
+#: same names): :class:`SampledLaw`'s ``u_max``, ``anti_windup``, ``travel``.
+LIMIT_KEYS = ("u_max", "anti_windup", "travel")
 
 CONVENTIONAL = 0
 MULTISCALE = 1
@@ -412,9 +415,8 @@ class GainSwitchingLaw(_SwitchingLaw):
 
     STATE = _SwitchingLaw.STATE + ("lam",)
 
-    def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time, u_max=None,
-                 anti_windup=1, travel=None):
-        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0, u_max, anti_windup, travel)
+    def __init__(self, A, B, Cp, design, track, Ts, xm0, switch_time, ramp_time, **limits):
+        super().__init__(A, B, Cp, design, Ts, GAIN_SWITCHING, xm0, **limits)
         _, _, Cu, Du = law_matrices(A, B, Cp, track, Ts, CONVENTIONAL)
         self._track_u = matvec(_rows(np.hstack([Cu, Du])))
         self._ki_track = np.array(track.K_I, dtype=float)
@@ -474,10 +476,9 @@ class IntegralResetLaw(_SwitchingLaw):
 
     STATE = _SwitchingLaw.STATE + ("frozen",)
 
-    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band, u_max=None, anti_windup=1,
-                 travel=None):
+    def __init__(self, A, B, Cp, design, Ts, xm0, reset_band, **limits):
         self.reset_band = float(reset_band)
-        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0, u_max, anti_windup, travel)
+        super().__init__(A, B, Cp, design, Ts, INTEGRAL_RESET, xm0, **limits)
 
     def reset(self):
         super().reset()

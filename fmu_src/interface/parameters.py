@@ -11,7 +11,8 @@ reason prefixed by the variables of the model and the weights (the native flavou
 
 from ..control.design import dlqr_pi, lqr_pi
 from ..control.errors import DesignError
-from ..control.law import GAIN_SWITCHING, INTEGRAL_RESET, GainSwitchingLaw, IntegralResetLaw, SampledLaw
+from ..control.law import (GAIN_SWITCHING, INTEGRAL_RESET, LIMIT_KEYS, GainSwitchingLaw, IntegralResetLaw,
+                           SampledLaw)
 from ..control.plant import PlantStepper
 from .rules import check, num
 from .spec import Interface, builtin_spec
@@ -94,7 +95,7 @@ def build_controller(iface, params):
     P = controller_problem(iface, params)
     design = design_of(iface, P)
     mode, args = P["mode"], (P["A"], P["B"], P["Cp"], design)
-    limits = dict(u_max=P["u_max"], anti_windup=int(P["anti_windup"]), travel=P["travel"])
+    limits = {key: P[key] for key in LIMIT_KEYS}
     if mode == GAIN_SWITCHING:
         track = design_of(iface, P, "Q_track")
         law = GainSwitchingLaw(*args, track, P["Ts"], P["xm0"], P["switch_time"], P["ramp_time"],
