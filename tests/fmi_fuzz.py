@@ -746,7 +746,7 @@ VALID = {
         "q_int_track": ("log", 1e6, 1e10), "switch_time": ("lin", 0.0, 0.1),
         "ramp_time": ("lin", 0.0, 0.1), "reset_band": ("lin", 0.005, 0.5),
         "u_max": ("set", [float("inf"), 5.0, 20.0]), "anti_windup": ("set", [0, 1]),
-        "travel": ("set", [float("inf"), 2.5e-3, 1e-4]),
+        "travel": ("set", [float("inf"), 2.5e-3, 1e-4]), "du_max": ("set", [float("inf"), 500.0, 5e4]),
     },
     "plant": {
         "a11": _rel(0.8, 1.2), "a21": _rel(0.8, 1.2), "b2": _rel(0.8, 1.2),
@@ -757,7 +757,7 @@ VALID = {
 }
 NAN, INF = float("nan"), float("inf")
 #: Limits: +INF (no limit) is valid, their start value.
-LIMITS = {"u_max", "travel"}
+LIMITS = {"u_max", "travel", "du_max"}
 #: Known-invalid values: fmi2ExitInitializationMode must return fmi2Error.
 INVALID = {
     "controller": {
@@ -765,6 +765,7 @@ INVALID = {
         "q_pos": [-1.0], "q_vel": [-1.0], "reset_band": [0.0, 1.5], "switch_time": [-1.0],
         "ramp_time": [-1.0], "q_int": [NAN, INF], "a21": [NAN, -INF], "xm0_pos": [NAN],
         "u_max": [0.0, -5.0, NAN, -INF], "anti_windup": [2, -1], "travel": [0.0, -1e-3, NAN, -INF],
+        "du_max": [0.0, -1.0, NAN, -INF],
     },
     "plant": {"a21": [NAN, INF], "b2": [NAN], "x0_pos": [INF, NAN], "x0_vel": [-INF],
               "u_max": [0.0, -1.0, NAN], "travel": [0.0, -1e-3, NAN, -INF], "delay": [-1, 1001],

@@ -28,17 +28,19 @@ def em_phi(g, u, gap, bias):
     return bias / 4 * ((1 + a) ** 2 / (1 - e) ** 2 - (1 - a) ** 2 / (1 + e) ** 2) - bias * e
 
 
-def oracle_loop(n, r, u_max=math.inf, anti_windup=True, force=None, travel=math.inf):
+def oracle_loop(n, r, u_max=math.inf, anti_windup=True, force=None, travel=math.inf, du_max=math.inf):
     """Conventional optimal PI (mode 0) at Ts = h, Gauss-Seidel, the plant integrated by
     solve_ivp between the samples with the clipped command held; the controller written from
-    eq. 6 with python-control's gains, clipping and conditional integration from their
+    eq. 6 with python-control's gains, clipping (in magnitude, and in slew: within du_max Ts
+    of the last command, 0 before the first) and conditional integration from their
     definitions. Returns x_pos, x_vel and u per step."""
     KC, KI, Nx, Nu = oracle.gains()
     F = (Nu + KC @ Nx).item()
-    x, xi, rows = np.zeros(2), 0.0, []
+    x, xi, rows, last = np.zeros(2), 0.0, [], 0.0
     for _ in range(n):
         v = F * r - (KC @ x).item() - KI.item() * xi       # y = x (no noise)
-        u = min(max(v, -u_max), u_max)
+        u = min(max(v, -u_max, last - du_max * TS), u_max, last + du_max * TS)
+        last = u
         xi_new = xi + TS * (x[0] - r)
         if anti_windup and u != v and (-KI.item() * (xi_new - xi)) * (v - u) > 0:
             xi_new = xi
@@ -63,6 +65,47 @@ def test_a_saturated_loop_equals_the_oracle(fmu_dir, flavour, anti_windup):
     assert np.max(np.abs(u)) == 10.0                      # it did saturate
     assert np.max(np.abs(x - ref[:, 0])) <= 1e-8 * 1e-3
     assert np.max(np.abs(u - ref[:, 2])) <= 1e-6
+
+
+@pytest.mark.parametrize("flavour", FLAVOURS)
+@pytest.mark.parametrize("anti_windup", [1, 0])
+def test_a_slew_limited_loop_equals_the_oracle(fmu_dir, flavour, anti_windup):
+    """du_max = 2000 N/s (0.4 N per sample; the 1-mm step asks 14.8 N at once): the command
+    ramps, and the anti-windup takes a slew-limited sample for a limited one."""
+    res = run(fmu_dir, flavour, mode="conventional", amplitude=1e-3, duration=0.08,
+              controller={"du_max": 2000.0, "anti_windup": anti_windup})
+    ref = oracle_loop(399, 1e-3, du_max=2000.0, anti_windup=bool(anti_windup))
+    x, u = res["plant.x_pos"][1:400], res["plant.u"][:399]
+    steps = np.abs(np.diff(np.r_[0.0, u]))
+    assert np.max(steps) <= 2000.0 * TS * (1 + 1e-12) and np.max(steps) > 0.99 * 2000.0 * TS
+    assert np.max(np.abs(x - ref[:, 0])) <= 1e-8 * 1e-3
+    assert np.max(np.abs(u - ref[:, 2])) <= 1e-6
+
+
+@pytest.mark.parametrize("mode", ["conventional", "multiscale", "switching", "reset"])
+def test_the_slew_limit_holds_in_every_mode_and_the_flavours_agree(fmu_dir, mode):
+    """du_max = 500 N/s with a step, a return and a load: in every mode the command changes by
+    at most du_max Ts per sample; in mode 1 the governed reference model's own command too
+    (recovered from its samples), so the plant still follows the model and the integral stays
+    at zero until the load; the flavours agree to 1e-9."""
+    kw = dict(mode=mode, amplitude=1e-3, duration=0.3, setpoints=[(0.15, 0.0)],
+              loads=[(0.25, 0.2)], controller={"du_max": 500.0})
+    py, nat = run(fmu_dir, "python", **kw), run(fmu_dir, "native", **kw)
+    for res in (py, nat):
+        steps = np.abs(np.diff(np.r_[0.0, res["controller.u"]]))
+        assert np.max(steps) <= 500.0 * TS * (1 + 1e-12)
+    for key in ("controller.u", "plant.x_pos", "controller.xm_pos", "controller.xi"):
+        assert np.max(np.abs(py[key] - nat[key])) <= 1e-9 * np.max(np.abs(py[key])), key
+    if mode == "multiscale":
+        import control as ct
+        d = ct.c2d(ct.ss(A, B, np.eye(2), 0), TS, "zoh")
+        xm = np.vstack([py["controller.xm_pos"], py["controller.xm_vel"]])
+        bd = np.asarray(d.B)[:, 0]
+        um = (xm[:, 1:] - np.asarray(d.A) @ xm[:, :-1]).T @ bd / float(bd @ bd)   # sample k's
+        assert np.max(np.abs(np.diff(np.r_[0.0, um]))) <= 500.0 * TS * (1 + 1e-9)
+        before_load = py["time"] < 0.25
+        assert np.max(np.abs(py["controller.xi"][before_load])) < 1e-12
+        assert abs(py["plant.x_pos"][int(0.149 / TS)] - 1e-3) < 1e-6     # it did get there
 
 
 @pytest.mark.parametrize("flavour", FLAVOURS)

@@ -68,9 +68,10 @@ def test_the_interface_follows_the_structured_naming_convention():
     assert len(names) == len(set(names))
     assert names[:q] == [f"r[{i}]" for i in range(1, q + 1)]
     assert len(c.variables) == (q + n + r + n + q + 2 + n * n + n * r + q * n + 2 * (n + q) ** 2
-                                + r * r + 1 + n + 3 + r * n + r * q + n * q + r * q + r + 1 + q)
-    assert names[-r - 1 - q:] == ([f"u_max[{k}]" for k in range(1, r + 1)] + ["anti_windup"]
-                                  + [f"travel[{i}]" for i in range(1, q + 1)])
+                                + r * r + 1 + n + 3 + r * n + r * q + n * q + r * q + r + 1 + q + r)
+    assert names[-r - 1 - q - r:] == ([f"u_max[{k}]" for k in range(1, r + 1)] + ["anti_windup"]
+                                      + [f"travel[{i}]" for i in range(1, q + 1)]
+                                      + [f"du_max[{k}]" for k in range(1, r + 1)])
     pnames = [v.name for v in p.variables]
     assert pnames[:r] == [f"u[{k}]" for k in range(1, r + 1)]
     # the first version's plant variables, then u_max, travel, P, res, delay, force_model, gap,

@@ -63,8 +63,8 @@ __all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MO
 #: Most samples one communication step may take (a bound on the work of one fmi2DoStep).
 MAX_SAMPLES = 1e6
 #: The keyword arguments of the laws that limit the command (the design problem's keys of the
-#: same names): :class:`SampledLaw`'s ``u_max``, ``anti_windup``, ``travel``.
-LIMIT_KEYS = ("u_max", "anti_windup", "travel")
+#: same names): :class:`SampledLaw`'s ``u_max``, ``du_max``, ``anti_windup``, ``travel``.
+LIMIT_KEYS = ("u_max", "du_max", "anti_windup", "travel")
 
 CONVENTIONAL = 0
 MULTISCALE = 1
@@ -157,11 +157,19 @@ class SampledLaw:
         Initial reference-model state.
     u_max : array_like, shape (r,), optional
         Command limits, ``|u| <= u_max`` (default infinite: no limit); see :meth:`_limit`.
+    du_max : array_like, shape (r,), optional
+        Slew-rate limits (per second): the command changes by at most ``du_max Ts`` from one
+        sample to the next, ``|u[k] - u[k-1]| <= du_max Ts`` (``u[-1] = 0``; default
+        infinite: no limit); the reference model's own command is held to it too.
     anti_windup : int, optional
-        1 (default): conditional integration while a command is saturated; 0: none.
+        1 (default): conditional integration while a command is limited (by ``u_max`` or by
+        ``du_max``); 0: none.
+    travel : array_like, shape (p,), optional
+        The tracked outputs' travel the reference model respects (default infinite).
     """
 
-    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1, travel=None):
+    def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1, travel=None,
+                 du_max=None):
         As, Bs, Cu, Du = law_matrices(A, B, Cp, design, Ts, mode)
         self.mode = mode
         self.Ts = float(Ts)
@@ -173,9 +181,11 @@ class SampledLaw:
         self._matvec = matvec(self._rows)           # out = M [s; w], compiled once
         self.u_max = [math.inf] * self.r if u_max is None else [float(v) for v in u_max]
         self.travel = [math.inf] * self.p if travel is None else [float(v) for v in travel]
-        # governed: a finite command limit or travel (the model's setpoint then goes through
-        # the reference governor and the command through the saturation)
-        self.limited = any(math.isfinite(v) for v in self.u_max + self.travel)
+        du_max = [math.inf] * self.r if du_max is None else [float(v) for v in du_max]
+        self.du_step = [v * self.Ts for v in du_max]      # the largest change per sample
+        # governed: a finite command limit, slew rate or travel (the model's setpoint then goes
+        # through the reference governor and the command through the limits)
+        self.limited = any(math.isfinite(v) for v in self.u_max + self.travel + self.du_step)
         self.anti_windup = bool(anti_windup)
         n, r, p = self.n, self.r, self.p
         # the reference model's own command u_m = u_R + K_C (x_R - x_m), and Bd, K_I for
@@ -186,9 +196,19 @@ class SampledLaw:
         self._bd = tuple(tuple(row) for row in Bd.tolist())
         if self.limited:
             H, G = governor_rows(Ad, Bd, design.K_C, F, as_matrix("C'", Cp))
-            limits = np.array((self.u_max + self.travel) * (len(H) // (self.r + self.p)))
+            blocks = len(H) // (r + p)                 # j = 0 .. N-1, and the steady state
+            limits = np.array((self.u_max + self.travel) * blocks)
+            # the model's command changes u_m(j) - u_m(j-1), j = 1 .. N-1 (the steady state
+            # changes nothing); j = 0 against the last command, u_m(0) - u_m[k-1], in _govern
+            Hu, Gu = H.reshape(blocks, r + p, n)[:-1, :r], G.reshape(blocks, r + p, p)[:-1, :r]
+            H = np.vstack([H, (Hu[1:] - Hu[:-1]).reshape(-1, n)])
+            G = np.vstack([G, (Gu[1:] - Gu[:-1]).reshape(-1, p)])
+            limits = np.r_[limits, np.array(self.du_step * (blocks - 2))]
             keep = np.isfinite(limits)                 # rows of an infinite limit never bind
             self._H, self._G, self._limits = H[keep], G[keep], limits[keep]
+            first = np.isfinite(self.du_step)
+            self._H0, self._G0, self._du0 = Hu[0][first], Gu[0][first], np.array(self.du_step)[first]
+            self._first = first
         self._ki = tuple(tuple(row) for row in np.asarray(design.K_I, dtype=float).tolist())
         self._cp = _rows(as_matrix("C'", Cp))                # the tracked outputs
         self._snapshot = attrgetter(*self.STATE)      # this class's STATE, as one tuple
@@ -198,7 +218,8 @@ class SampledLaw:
         """The reference model's setpoint, by a scalar reference governor (Gilbert and
         Kolmanovsky): from the previous one, the largest step ``lam`` in [0, 1] toward ``r``
         such that, were ``r_m`` held from now on, the model's own command ``u_m = F r_m -
-        K_C x_m`` would stay within ``+-u_max``, and its tracked outputs within the controller's
+        K_C x_m`` would stay within ``+-u_max`` and change by at most ``du_max Ts`` per sample
+        (from its last command on), and its tracked outputs within the controller's
         ``+-travel``, at every future sample (:func:`governor_rows`:
         the samples of the model's settling, and its steady state). Holding the previous
         ``r_m`` (``lam = 0``) is always admissible, so the model never needs more than its
@@ -210,10 +231,14 @@ class SampledLaw:
         r, g = w[:p], self.r_gov
         d = [a - b for a, b in zip(r, g)]
         if any(d):
-            xm = np.array(self.s[:self.n])
-            a = self._H @ xm + self._G @ np.array(g)          # u_m(j) at lam = 0
-            b = self._G @ np.array(d)                          # its change per unit lam
+            xm, g_, d_ = np.array(self.s[:self.n]), np.array(g), np.array(d)
+            a = self._H @ xm + self._G @ g_                    # u_m(j) at lam = 0
+            b = self._G @ d_                                   # its change per unit lam
             m = self._limits
+            if self._du0.size:                                 # the first change, from u_m[k-1]
+                a = np.r_[a, self._H0 @ xm + self._G0 @ g_ - np.array(self.u_m)[self._first]]
+                b = np.r_[b, self._G0 @ d_]
+                m = np.r_[m, self._du0]
             lam = 1.0
             # a prediction beyond its limit already (by rounding, at an active limit) gives
             # lam = 0 when the step would push it further: no jump where a crosses the limit
@@ -233,41 +258,44 @@ class SampledLaw:
         ``s_next`` the next state of the linear law, ``ki`` the integral gain in use):
 
         * the reference model is driven by the governed setpoint ``r_m`` (:meth:`_govern`) and
-          by its own command limited to ``u_max`` where even that exceeds it, so it stays a
-          trajectory the plant can follow: ``x_m[k+1] = Ad x_m + Bd sat(u_m)``;
-        * the command is ``sat(u)``;
-        * anti-windup by conditional integration: if a command is saturated and the new
-          integral would move it further into its limit (``-K_I (xi[k+1] - xi[k])`` of the
-          same sign as the excess), the integral keeps its value. It needs no tuning (back-
+          by its own command limited to ``u_max`` and to ``du_max Ts`` from its last one where
+          even that exceeds them, so it stays a trajectory the plant can follow:
+          ``x_m[k+1] = Ad x_m + Bd sat(u_m)``;
+        * the command is ``sat(u)``: within ``+-u_max`` and within ``du_max Ts`` of ``u[k-1]``;
+        * anti-windup by conditional integration: if a command is limited (in magnitude or in
+          slew) and the new integral would move it further into its limit (``-K_I (xi[k+1] -
+          xi[k])`` of the same sign as the excess), the integral keeps its value. It needs no tuning (back-
           calculation needs a tracking time constant), and leaves the multiscale law, whose
           integral is near zero while tracking, as it is.
 
         Returns ``(sat(u), s_next)``.
         """
-        n, lim = self.n, self.u_max
+        n, lim, du = self.n, self.u_max, self.du_step
         um = self._model_u(z)              # z carries r_m (mode 1, or the model's own z)
-        dm = [min(max(v, -m), m) - v for v, m in zip(um, lim)]
+        um_lim = [_clip(v, m, prev, step) for v, m, prev, step in zip(um, lim, self.u_m, du)]
+        dm = [a - b for a, b in zip(um_lim, um)]
         if any(dm):
             for j, row in enumerate(self._bd):
                 acc = s_next[j]
                 for b, d in zip(row, dm):
                     acc += b * d
                 s_next[j] = acc
-        sat = [min(max(v, -m), m) for v, m in zip(u, lim)]
+        self.u_m = um_lim
+        sat = [_clip(v, m, prev, step) for v, m, prev, step in zip(u, lim, self.u, du)]
         if self.anti_windup and sat != u:
             dxi = [a - b for a, b in zip(s_next[n:], self.s[n:])]
-            for v, m, row in zip(u, lim, ki):
-                du = 0.0
+            for v, v_sat, row in zip(u, sat, ki):
+                du_i = 0.0
                 for k_i, d in zip(row, dxi):
-                    du -= k_i * d
-                if (v > m and du > 0.0) or (v < -m and du < 0.0):
+                    du_i -= k_i * d
+                if (v > v_sat and du_i > 0.0) or (v < v_sat and du_i < 0.0):
                     s_next[n:] = self.s[n:]
                     break
         return sat, s_next
 
     #: Attributes that make up the stepper's state (see :meth:`get_state`). A sample rebinds
     #: them (never changes a list in place), so :meth:`snapshot` can hold references.
-    STATE = ("s", "u", "r_gov")
+    STATE = ("s", "u", "r_gov", "u_m")
 
     def snapshot(self):
         """A cheap copy of the state (references: a sample rebinds, never mutates, them)."""
@@ -283,6 +311,7 @@ class SampledLaw:
         the governed setpoint at the model's output."""
         self.s = list(self.s0)
         self.u = [0.0] * self.r
+        self.u_m = [0.0] * self.r            # the reference model's own last command
         self.r_gov = [sum(map(mul, row, self.s0[:self.n])) for row in self._cp]
 
     def _linear(self, w):
@@ -319,7 +348,7 @@ class SampledLaw:
 
     def _checked(self, key, value):
         number = lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)  # noqa: E731
-        sizes = {"s": self.n + self.p, "u": self.r, "r_prev": self.p, "r_gov": self.p}
+        sizes = {"s": self.n + self.p, "u": self.r, "r_prev": self.p, "r_gov": self.p, "u_m": self.r}
         if key in sizes:
             if not (isinstance(value, list) and len(value) == sizes[key] and all(map(number, value))):
                 raise DesignError(f"law state: {key} must be {sizes[key]} finite numbers")
@@ -362,6 +391,12 @@ class SampledLaw:
 
 def _rows(M):
     return tuple(tuple(row) for row in np.asarray(M).tolist())
+
+
+def _clip(v, u_max, prev, step):
+    """``v`` within the magnitude limit ``+-u_max`` and within ``step`` of ``prev`` (the slew
+    limit; ``prev`` is within the magnitude limit)."""
+    return min(max(v, -u_max, prev - step), u_max, prev + step)
 
 
 class _SwitchingLaw(SampledLaw):

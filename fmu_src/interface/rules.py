@@ -129,6 +129,8 @@ CONTROLLER_RULES = (
          open_high=True),
     Rule("u_max", "range", "the command limit must be > 0 (INF: no limit)", low=0.0,
          open_low=True, infinite=True),
+    Rule("du_max", "range", "the command's slew-rate limit must be > 0 (INF: no limit)", low=0.0,
+         open_low=True, infinite=True),
     Rule("travel", "range", "the reference model's travel must be > 0 (INF: none)", low=0.0,
          open_low=True, infinite=True),
     Rule("Q", "weight", f"an LQ state weight must be >= 0 (and at most {WEIGHT_MAX:g})", low=0.0,

@@ -77,13 +77,14 @@ NAMED_UNITS = {
     "1": {}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m/s2": {"m": 1, "s": -2},
     "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "rad/s2": {"rad": 1, "s": -2},
     "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
-    "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "A": {"A": 1}, "s": {"s": 1}, "kg": {"kg": 1},
+    "N/s": {"kg": 1, "m": 1, "s": -3}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1}, "A": {"A": 1}, "s": {"s": 1}, "kg": {"kg": 1},
 }
 
 #: Units of the first version's scalar interface (the paper's x-axis), by name.
 LEGACY_UNITS = {
     "1": {}, "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "m.s": {"m": 1, "s": 1}, "s": {"s": 1},
-    "N": {"kg": 1, "m": 1, "s": -2}, "1/s": {"s": -1}, "1/s2": {"s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N/s": {"kg": 1, "m": 1, "s": -3}, "1/s": {"s": -1},
+    "1/s2": {"s": -2},
     "m/(N.s)": {"kg": -1, "s": 1}, "N/m": {"kg": 1, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
     "N/(m.s)": {"kg": 1, "s": -3}, "m/(N.s2)": {"kg": -1}, "1/m2": {"m": -2},
     "s2/m2": {"m": -2, "s": 2}, "1/(m2.s2)": {"m": -2, "s": -2}, "1/N2": {"kg": -2, "m": -2, "s": 4},
@@ -95,7 +96,7 @@ CONTROLLER_KEYS = {"A": 2, "B": 2, "Cp": 2, "Q": 2, "R": 2, "Q_track": 2, "xm0":
                    "Ts": 0, "mode": 0, "design": 0, "switch_time": 0, "ramp_time": 0,
                    "reset_band": 0, "r": 1, "y": 1, "u": 1, "xm": 1, "xi": 1,
                    "K_C": 2, "K_I": 2, "N_x": 2, "N_u": 2, "u_max": 1, "anti_windup": 0,
-                   "travel": 1}
+                   "travel": 1, "du_max": 1}
 PLANT_KEYS = {"A": 2, "B": 2, "x0": 1, "u": 1, "d": 1, "n": 1, "y": 1, "x": 1,
               "u_max": 1, "travel": 1, "P": 2, "res": 1, "delay": 0, "at_stop": 0,
               "force_model": 0, "gap": 1, "F_bias": 1, "G": 2}
@@ -460,7 +461,7 @@ def _problem_base(spec, kind):
             "r": np.zeros(p), "y": np.zeros(n), "u": np.zeros(r), "xm": np.zeros(n),
             "xi": np.zeros(p), "K_C": np.zeros((r, n)), "K_I": np.zeros((r, p)),
             "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p)), "u_max": spec.u_max.copy(),
-            "anti_windup": 1, "travel": np.full(p, np.inf)}
+            "anti_windup": 1, "travel": np.full(p, np.inf), "du_max": np.full(r, np.inf)}
 
 
 _MODE_TEXT = "Control law: " + ", ".join(f"{value} {text}" for value, (_, _, text) in MODE_TABLE.items())
@@ -480,6 +481,10 @@ _U_MAX_TEXT = ("limit of the command: |u| <= u_max, > 0; INF: no limit (default)
                "command stays within it (a reference governor), and in mode 1 the command "
                "follows that setpoint")
 
+_DU_MAX_TEXT = ("slew-rate limit: the command changes by at most du_max * Ts from one sample to "
+                "the next (from 0 before the first), > 0; INF: no limit (default). The "
+                "reference governor keeps the reference model's own command to it too, and a "
+                "slew-limited command counts as limited for the anti-windup")
 _GOV_TRAVEL_TEXT = ("that the reference model respects (mode 1): with a finite value the "
                     "reference governor also keeps the model's output within +-travel, so a "
                     "setpoint at or beyond the plant's stops is approached without passing "
@@ -572,6 +577,8 @@ def _structured_controller(spec):
     rows += [_par(f"travel[{i + 1}]", unit(ou[i]), f"Travel of tracked output {i + 1} "
                   f"({spec.output_names[i]}) {_GOV_TRAVEL_TEXT}", math.inf, ("travel", i))
              for i in range(p)]
+    rows += [_par(f"du_max[{k + 1}]", unit(_combine((iu[k], 1), (sec, -1))), f"Command {k + 1} "
+                  f"({spec.input_names[k]}) {_DU_MAX_TEXT}", math.inf, ("du_max", k)) for k in range(r)]
     labels = {key: key for key in CONTROLLER_KEYS}
     return Interface("controller", spec, rows, _problem_base(spec, "controller"), labels, used, True)
 
@@ -668,6 +675,7 @@ def _scalar_controller(spec):
         _par("u_max", "N", f"Force {_U_MAX_TEXT}", float(spec.u_max[0]), ("u_max", 0)),
         _par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer"),
         _par("travel", "m", f"Travel of the position {_GOV_TRAVEL_TEXT}", math.inf, ("travel", 0)),
+        _par("du_max", "N/s", f"Force {_DU_MAX_TEXT}", math.inf, ("du_max", 0)),
     ]
     # the scalar interface has a diagonal Q and mode 2's Q_track shares q_pos and q_vel
     base = _problem_base(spec, "controller")

@@ -176,9 +176,12 @@ int model_exit_initialization(State *s, char *why, size_t len)
     memcpy(m->Bd, Bd, sizeof m->Bd);
     source_values(s, &SRC_u_max, m->u_max);
     source_values(s, &SRC_travel, m->travel);
+    source_values(s, &SRC_du_max, m->du_step);
     m->limited = 0;
-    for (k = 0; k < NU; ++k)
-        if (isfinite(m->u_max[k])) m->limited = 1;
+    for (k = 0; k < NU; ++k) {
+        m->du_step[k] *= Ts;
+        if (isfinite(m->u_max[k]) || isfinite(m->du_step[k])) m->limited = 1;
+    }
     for (k = 0; k < NP; ++k)
         if (isfinite(m->travel[k])) m->limited = 1;
     m->anti_windup = (int)source_value(s, &SRC_anti_windup);
@@ -198,7 +201,7 @@ int model_exit_initialization(State *s, char *why, size_t len)
         m->r_prev[i] = acc;
         m->r_gov[i] = acc;
     }
-    for (k = 0; k < NU; ++k) m->u[k] = 0.0;
+    for (k = 0; k < NU; ++k) m->u[k] = m->um[k] = 0.0;
     m->step_size = 0.0;
     m->since = -1;
     m->lam = 1.0;
@@ -266,17 +269,27 @@ static void bumpless(ModelState *m, double lam)
     for (i = 0; i < NP; ++i) m->s[NX + i] = xi[i];
 }
 
-/* The saturation of a sample (law.py's _limit): the model driven by its own command
- * clipped to u_max, the command clipped, and conditional integration. */
-static void limit(const ModelState *m, const double *z, double *u, double *s_next, const double *ki)
+/* v within +-u_max and within step of prev (law.py's _clip). */
+static double clip(double v, double u_max, double prev, double step)
 {
-    double dm[NU], dxi[NP];
+    return fmin(fmin(fmax(fmax(v, -u_max), prev - step), u_max), prev + step);
+}
+
+/* The limits of a sample (law.py's _limit): the model driven by its own command limited to
+ * u_max and to du_max Ts from its last one, the command limited the same way from uprev
+ * (the last command), and conditional integration while a command is limited. */
+static void limit(ModelState *m, const double *z, double *u, const double *uprev, double *s_next,
+                  const double *ki)
+{
+    double dm[NU], dxi[NP], sat[NU];
     int i, j, k, any = 0, clipped = 0;
     for (k = 0; k < NU; ++k) {
         const double *row = m->Um + k * (NS + NW);
-        double acc = 0.0;
+        double acc = 0.0, lim;
         for (i = 0; i < NS + NW; ++i) acc += row[i] * z[i];
-        dm[k] = fmin(fmax(acc, -m->u_max[k]), m->u_max[k]) - acc;
+        lim = clip(acc, m->u_max[k], m->um[k], m->du_step[k]);
+        dm[k] = lim - acc;
+        m->um[k] = lim;
         if (dm[k] != 0.0) any = 1;
     }
     if (any)
@@ -285,20 +298,22 @@ static void limit(const ModelState *m, const double *z, double *u, double *s_nex
             for (k = 0; k < NU; ++k) acc += m->Bd[j * NU + k] * dm[k];
             s_next[j] = acc;
         }
-    for (k = 0; k < NU; ++k)
-        if (u[k] > m->u_max[k] || u[k] < -m->u_max[k]) clipped = 1;
+    for (k = 0; k < NU; ++k) {
+        sat[k] = clip(u[k], m->u_max[k], uprev[k], m->du_step[k]);
+        if (sat[k] != u[k]) clipped = 1;
+    }
     if (m->anti_windup && clipped) {
         for (i = 0; i < NP; ++i) dxi[i] = s_next[NX + i] - m->s[NX + i];
         for (k = 0; k < NU; ++k) {
             double du = 0.0;
             for (i = 0; i < NP; ++i) du -= ki[k * NP + i] * dxi[i];
-            if ((u[k] > m->u_max[k] && du > 0.0) || (u[k] < -m->u_max[k] && du < 0.0)) {
+            if ((u[k] > sat[k] && du > 0.0) || (u[k] < sat[k] && du < 0.0)) {
                 for (i = 0; i < NP; ++i) s_next[NX + i] = m->s[NX + i];
                 break;
             }
         }
     }
-    for (k = 0; k < NU; ++k) u[k] = fmin(fmax(u[k], -m->u_max[k]), m->u_max[k]);
+    for (k = 0; k < NU; ++k) u[k] = sat[k];
 }
 
 /* The tightest lam in [0, 1] of one predicted command u_m = a + lam b (law.py's _govern). */
@@ -316,7 +331,7 @@ static double bound(double lam, double a, double b, double mx)
  * from x_m (a: with r_gov, b: the response to r - r_gov) instead of law.py's stored rows. */
 static void govern(ModelState *m, const double *w, double *wm)
 {
-    double d[NP], xa[NX], xb[NX], ta[NX], tb[NX], lam = 1.0;
+    double d[NP], xa[NX], xb[NX], ta[NX], tb[NX], pa[NU], pb[NU], lam = 1.0;
     long n;
     int i, j, k, any = 0;
     for (i = 0; i < NP; ++i) {
@@ -340,6 +355,11 @@ static void govern(ModelState *m, const double *w, double *wm)
                         a += m->F[k * NP + i] * m->r_gov[i];
                         b += m->F[k * NP + i] * d[i];
                     }
+                    /* its change from the sample before (n = 0: from the last command) */
+                    lam = bound(lam, a - (n ? pa[k] : m->um[k]), b - (n ? pb[k] : 0.0),
+                                m->du_step[k]);
+                    pa[k] = a;
+                    pb[k] = b;
                 } else {                               /* the steady state */
                     for (i = 0; i < NP; ++i) {
                         a += m->Ginf[k * NP + i] * m->r_gov[i];
@@ -401,7 +421,7 @@ static void law_rows(const double *M, int first, int count, const double *z, dou
 
 static void sample(ModelState *m, const double *w)
 {
-    double z[NS + NW], zm[NS + NW], wm[NW], out[NU + NS];
+    double z[NS + NW], zm[NS + NW], wm[NW], out[NU + NS], uprev[NU];
     int i, j, k, changed = 0;
 
     if (m->mode >= 2) changed = track_setpoint(m, w);
@@ -428,6 +448,7 @@ static void sample(ModelState *m, const double *w)
             m->frozen = err > m->reset_band * m->step_size;
         }
     }
+    memcpy(uprev, m->u, sizeof uprev);               /* the last command: the slew limit's base */
     for (k = 0; k < NS; ++k) z[k] = zm[k] = m->s[k];
     for (k = 0; k < NW; ++k) z[NS + k] = w[k];
     if (m->limited) {                    /* law.py's _linear: the model on the governed setpoint */
@@ -450,7 +471,7 @@ static void sample(ModelState *m, const double *w)
         double ki[NU * NP];
         for (k = 0; k < NU * NP; ++k)
             ki[k] = m->mode == 2 ? (1.0 - m->lam) * m->KT_I[k] + m->lam * m->KI[k] : m->KI[k];
-        limit(m, zm, m->u, out + NU, ki);
+        limit(m, zm, m->u, uprev, out + NU, ki);
     }
     for (k = 0; k < NS; ++k) m->s[k] = out[NU + k];
     if (m->mode == 3 && m->frozen)
@@ -473,12 +494,13 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
     }
     if (m->t_sample < end) {
         /* what a sample changes, kept to restore on a refusal (slaves/fmi2.py: law.snapshot) */
-        double s0[NS], u0[NU], rg0[NP], rp0[NP], step_size = m->step_size, lam = m->lam,
+        double s0[NS], u0[NU], um0[NU], rg0[NP], rp0[NP], step_size = m->step_size, lam = m->lam,
                t_sample = m->t_sample;
         long long since = m->since, j = m->j;
         int frozen = m->frozen;
         memcpy(s0, m->s, sizeof s0);
         memcpy(u0, m->u, sizeof u0);
+        memcpy(um0, m->um, sizeof um0);
         memcpy(rg0, m->r_gov, sizeof rg0);
         memcpy(rp0, m->r_prev, sizeof rp0);
         while (m->t_sample < end) {                    /* the samples in [t, t + h) */
@@ -495,6 +517,7 @@ int model_do_step(State *s, double t, double h, char *why, size_t len)
                 /* refused, and nothing of the step kept: the state is the one before it */
                 memcpy(m->s, s0, sizeof s0);
                 memcpy(m->u, u0, sizeof u0);
+                memcpy(m->um, um0, sizeof um0);
                 memcpy(m->r_gov, rg0, sizeof rg0);
                 memcpy(m->r_prev, rp0, sizeof rp0);
                 m->step_size = step_size;
@@ -518,7 +541,7 @@ int model_restore(State *dst, const State *src, char *why, size_t len)
                 a->lam >= 0.0 && a->lam <= 1.0 && a->since >= -1 && a->j >= 0 &&
                 a->j <= 9007199254740992LL && (a->frozen == 0 || a->frozen == 1) && a->mode == m->mode;
     for (k = 0; ok && k < NS; ++k) ok = isfinite(a->s[k]);
-    for (k = 0; ok && k < NU; ++k) ok = isfinite(a->u[k]);
+    for (k = 0; ok && k < NU; ++k) ok = isfinite(a->u[k]) && isfinite(a->um[k]);
     for (k = 0; ok && k < NP; ++k) ok = isfinite(a->r_prev[k]) && isfinite(a->r_gov[k]);
     if (!ok) {
         snprintf(why, len, "the controller's state (x_m, xi, u, sample clock, mode 2/3 fields) "
@@ -527,6 +550,7 @@ int model_restore(State *dst, const State *src, char *why, size_t len)
     }
     memcpy(m->s, a->s, sizeof m->s);
     memcpy(m->u, a->u, sizeof m->u);
+    memcpy(m->um, a->um, sizeof m->um);
     memcpy(m->r_prev, a->r_prev, sizeof m->r_prev);
     memcpy(m->r_gov, a->r_gov, sizeof m->r_gov);
     m->step_size = a->step_size;

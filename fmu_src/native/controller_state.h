@@ -13,6 +13,7 @@ typedef struct {
     double Um[NU * (NS + NW)];         /* the reference model's own command u_m = Um [s; w] */
     double Bd[NX * NU];                /* ZOH of B at Ts: the model's response to a clipped u_m */
     double u_max[NU];                  /* command limits (INFINITY: none) */
+    double du_step[NU];                /* slew-rate limits times Ts: the largest change per sample */
     double travel[NP];                 /* the model's output limits (INFINITY: none) */
     int limited, anti_windup;          /* a finite limit or travel; conditional integration */
     /* the reference governor (law.py's _govern): the model's closed loop and its horizon, the
@@ -20,6 +21,7 @@ typedef struct {
     double Am[NX * NX], BdF[NX * NP], KC[NU * NX], F[NU * NP], Ginf[NU * NP], Yinf[NP * NP];
     long gov_n;
     double s[NS], u[NU], r_prev[NP], r_gov[NP];   /* r_gov: the model's governed setpoint */
+    double um[NU];                     /* the reference model's own last command */
     double step_size, lam, reset_band, Ts, t0, t_sample;
     long long since, k_switch, k_ramp, j;   /* since < 0: no setpoint change yet */
     int mode, frozen;
