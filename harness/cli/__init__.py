@@ -38,6 +38,7 @@ from ..runtime.fmu import FmuError
 from ..runtime.master import RunError
 from . import bench, build, crosscheck, paper, ssp, step, sweep
 from .options import Parser, UsageError, global_options
+from .record import recording
 
 __all__ = ["main", "parser", "UsageError"]
 
@@ -66,7 +67,13 @@ def main(argv=None, prog=None):
     try:
         args = parser(prog).parse_args(argv)
         args.prog, args.fmus = prog, Path(args.fmus)
-        status = args.run(args)
+        if getattr(args, "record", None) is None:
+            status = args.run(args)
+        else:
+            with recording(args, argv) as record:
+                status = args.run(args)
+            if not status:
+                record.write(getattr(args, "record_extra", ""))
     except UsageError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 
 from .checks import fmus
 from .options import count, number
+from .record import add_record_option
 
 __all__ = ["add_parsers"]
 
@@ -12,6 +13,7 @@ def add_parsers(add):
     be.add_argument("--repeat", type=count(1), default=3)
     be.add_argument("--sweep", action="store_true",
                     help="the sweep's scaling instead: runs/s with 1 and 2 Dask workers")
+    add_record_option(be)
     be.set_defaults(run=run)
 
 

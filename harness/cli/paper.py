@@ -7,6 +7,7 @@ from pathlib import Path
 from ..runtime.files import output_folder
 from .checks import check_out, fmus
 from .options import UsageError, count, number, value_at
+from .record import add_record_option
 
 __all__ = ["add_parsers"]
 
@@ -19,6 +20,7 @@ def add_parsers(add):
                     help="plants per mode of the Monte-Carlo row (default 100)")
     pp.add_argument("--robustness-runs", type=Path, metavar="FILE",
                     help="report the runs.csv of a sweep --preset robustness instead")
+    add_record_option(pp)
     pp.set_defaults(run=run_paper)
     cl = add("claims", help="the paper's claims on a pair: multiscale vs conventional")
     cl.add_argument("--channel", type=count(1), default=1, help="tracked output that steps (1-based)")
@@ -26,12 +28,14 @@ def add_parsers(add):
     cl.add_argument("--duration", type=number("positive"), default=0.3, help="simulated time (s)")
     cl.add_argument("--load", type=value_at, metavar="N@T", help="load step (default 0.2 at half time)")
     cl.add_argument("--out", default=os.path.join("artifacts", "claims"))
+    add_record_option(cl)
     cl.set_defaults(run=run_claims)
 
 
 def run_paper(args):
+    from ..studies.paper import NOTES
+    from ..studies.report import claims, report_text
     from ..studies.runner import EXPERIMENTS, run_paper
-    from ..studies.report import claims
 
     if args.pair or args.controller or args.plant or args.param:
         raise UsageError("argument --pair/--controller/--plant/--param: the paper's experiments "
@@ -53,6 +57,7 @@ def run_paper(args):
     for where, claim, paper, ours, verdict in claims(summary, EXPERIMENTS):
         print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
+    args.record_extra = report_text(summary, EXPERIMENTS, NOTES)
 
 
 def run_claims(args):

@@ -10,6 +10,7 @@ from ..runtime.scenario import MODES, segment_metrics
 from .checks import check_out, check_step, fmus, parameters, scenario_of
 from .options import count, scenario_options
 from .output import LOAD_KEYS, run_into, table
+from .record import add_record_option
 
 __all__ = ["add_parsers"]
 
@@ -31,6 +32,7 @@ def add_parsers(add):
     d = add("demo", help="the default scenario: multiscale vs conventional")
     d.add_argument("--out", default=os.path.join("artifacts", "demo"))
     d.add_argument("--seed", type=count(0), default=0)
+    add_record_option(d)
     d.set_defaults(run=run_demo)
 
 

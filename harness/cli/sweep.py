@@ -10,6 +10,7 @@ from ..runtime.fmu import model_description
 from ..runtime.scenario import MODES
 from .checks import check_step, fmus
 from .options import UsageError, count, scenario_options
+from .record import add_record_option
 
 __all__ = ["add_parsers"]
 
@@ -29,6 +30,7 @@ def add_parsers(add):
     sw.add_argument("--workers", type=count(1), help="LocalCluster workers (default: the cores)")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster, e.g. tcp://host:8786")
     sw.add_argument("--out", required=True, help="output folder (a rerun skips the runs done)")
+    add_record_option(sw)
     sw.set_defaults(run=run)
 
 
