@@ -16,7 +16,7 @@ from contextlib import redirect_stdout
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["add_record_option", "recording", "TITLES"]
+__all__ = ["add_record_option", "recording", "write_page", "machine", "TITLES"]
 
 #: The title of each command's page.
 TITLES = {"paper": "Results: the paper's experiments and those beyond it",
@@ -45,7 +45,8 @@ class _Tee(io.TextIOBase):
             s.flush()
 
 
-def _machine():
+def machine():
+    """The machine in one line: system, cores, load average, the numeric packages' versions."""
     try:
         load = f", load average {os.getloadavg()[0]:.2f} when it started"
     except OSError:
@@ -70,7 +71,7 @@ class recording:
     def __init__(self, args, argv):
         self.args, self.argv = args, list(argv if argv is not None else sys.argv[1:])
         self.buffer = io.StringIO()
-        self.machine = _machine()
+        self.machine = machine()
         self.started = time.strftime("%Y-%m-%d %H:%M %Z")
         self._redirect = redirect_stdout(_Tee(sys.stdout, self.buffer))
 
@@ -84,18 +85,26 @@ class recording:
 
     def write(self, extra=""):
         """Write the page (``extra``: Markdown after the output, e.g. the report's tables)."""
-        path = Path(self.args.record)
-        path.parent.mkdir(parents=True, exist_ok=True)
         command = " ".join(["multiscale-fmu"] + [shlex.quote(a) for a in self.argv])
-        lines = [f"# {TITLES.get(self.args.command, self.args.command)}", "",
-                 f"Written by `{command}` on {self.started}, on {self.machine}. Every number "
-                 "below is that run's; rerun the command to refresh this page.", ""]
-        text = self.buffer.getvalue().rstrip()
-        if text:
-            lines += ["```text", text, "```", ""]
-        if extra:
-            lines += [extra.rstrip(), ""]
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text("\n".join(lines))
-        os.replace(tmp, path)
-        print(f"recorded {path}")
+        write_page(self.args.record, TITLES.get(self.args.command, self.args.command), command,
+                   self.buffer.getvalue(), extra, self.machine, self.started)
+
+
+def write_page(path, title, command, output, extra="", where=None, started=None):
+    """A page of measurements: ``title``, the ``command`` that wrote it, when and on what machine,
+    its ``output`` (a text block) and ``extra`` Markdown; written whole (a temporary file
+    renamed)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = [f"# {title}", "",
+             f"Written by `{command}` on {started or time.strftime('%Y-%m-%d %H:%M %Z')}, on "
+             f"{where or machine()}. Every number below is that run's; rerun the command to "
+             "refresh this page.", ""]
+    if output.strip():
+        lines += ["```text", output.rstrip(), "```", ""]
+    if extra:
+        lines += [extra.rstrip(), ""]
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("\n".join(lines))
+    os.replace(tmp, path)
+    print(f"recorded {path}")

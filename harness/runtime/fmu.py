@@ -1,66 +1,39 @@
-"""One FMU instance driven through fmpy: extract, value references by name, lifecycle.
+"""The harness's view of an FMU, whatever its FMI version: :func:`Fmu` opens an instance.
 
-The harness knows an FMU only through its modelDescription, as FMPy and
-libcosim do. Set-up and teardown use fmpy's :class:`~fmpy.fmi2.FMU2Slave`;
-the per-step calls (``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``) are bound
-once to plain ctypes prototypes that take raw addresses, so the master can
-read and write its record arrays in place.
+The harness knows an FMU only through its modelDescription, by variable name, as FMPy and
+libcosim do. :func:`Fmu` reads the description and returns the wrapper of the FMU's FMI
+version; each wrapper (:class:`~.fmi2.Fmu2` for FMI 2.0; an FMI 3.0 one would sit beside it)
+has the same methods, which are all the runtime uses:
+
+* ``initialize(start_time, start_values)``, ``reinitialize``, ``reset``, ``close``;
+* ``vr(name)``, ``set(name, value)``, ``get(names)``, ``md``, ``variables``, ``messages``,
+  ``last_reason()``;
+* ``get_state``, ``set_state``, ``free_state``, ``serialize_state``, ``deserialize_state``;
+* the per-step calls on raw addresses: ``get_real_at``, ``get_boolean_at``, ``do_step``,
+  ``raw_calls()`` (the Python loop) and ``raw_addresses()`` (the compiled loop), each
+  returning or checking the FMI status with :class:`FmuError`.
+
+Extraction happens once per file and process: instances of one FMU share its folder and so
+its loaded binary, as in any importer that instantiates an FMU several times; the folders are
+removed when the process exits.
 """
 
 import atexit
-import ctypes
-import itertools
 import os
 import shutil
 import tempfile
 
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
-from fmpy import calloc, free
-from fmpy.logging import addLoggerProxy
 
-__all__ = ["FmuError", "Fmu", "model_description"]
+from .errors import STATUS, FmuError
 
-STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
-
-# PYFUNCTYPE keeps the GIL during the call: a pythonfmu FMU takes it at once
-# anyway (measured: no faster than CFUNCTYPE, which releases it first).
-_SET = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
-                         ctypes.c_void_p)
-_STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
-                          ctypes.c_int)
-
+__all__ = ["Fmu", "FmuError", "model_description", "STATUS"]
 
 _EXTRACTED = {}
-#: fmpy FMU objects whose instance was freed, by extracted folder: reused by the next Fmu.
-_IDLE = {}
-
-# fmpy's logger proxy (which formats the variadic message in C) keeps the one
-# Python callback it was last given in a global, so per-instance callbacks
-# would all report to the newest instance. One callback for all, dispatching
-# on the componentEnvironment, which the proxy passes through.
-_INSTANCES = {}
-_KEYS = itertools.count(1)
-
-
-def _dispatch(env, instance, status, category, message):
-    fmu = _INSTANCES.get(env)
-    if fmu is not None:
-        fmu._log(status, category, message)
-
-
-_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
 
 
 def _extracted(path):
-    """``(folder, model description)`` of the FMU at ``path``, once per process and file version.
-
-    Instances of one FMU share the folder and so its loaded binary, as in any
-    importer that instantiates an FMU several times; the folders are removed
-    when the process exits.
-    """
+    """``(folder, model description)`` of the FMU at ``path``, once per process and file version."""
     st = os.stat(path)
     key = (os.path.realpath(path), st.st_mtime_ns, st.st_size)
     entry = _EXTRACTED.get(key)
@@ -81,25 +54,8 @@ def _remove_extracted():
         shutil.rmtree(folder, ignore_errors=True)
 
 
-class FmuError(RuntimeError):
-    """An FMI call returned a status worse than warning.
-
-    The message names the instance, the function, the status and the FMU's
-    last log message (its reason).
-    """
-
-    def __init__(self, instance, function, status, reason):
-        label = STATUS[status] if 0 <= status < len(STATUS) else f"status {status}"
-        text = (f"{instance}: {function} returned NULL" if function == "fmi2Instantiate"
-                else f"{instance}: {function} returned fmi2{label.capitalize()}")
-        if reason:
-            text += f": {reason}"
-        super().__init__(text)
-        self.instance, self.function, self.status, self.reason = instance, function, status, reason
-
-
-class Fmu:
-    """An instantiated co-simulation FMU.
+def Fmu(path, instance_name, parameters=None, logging=False):  # noqa: N802 (it makes an instance)
+    """An instance of the co-simulation FMU at ``path``, in the wrapper of its FMI version.
 
     Parameters
     ----------
@@ -107,218 +63,16 @@ class Fmu:
         The .fmu file.
     instance_name : str
     parameters : dict, optional
-        Start values by variable name (parameters and inputs), set in
-        initialization mode before it ends.
+        Start values by variable name (parameters and inputs), set in initialization mode
+        before it ends.
     logging : bool
         Pass ``loggingOn`` to the FMU; warnings and errors are recorded either way.
     """
+    extracted = _extracted(str(path))
+    version = extracted[1].fmiVersion
+    if version == "2.0":
+        from .fmi2 import Fmu2
 
-    def __init__(self, path, instance_name, parameters=None, logging=False):
-        self.path = str(path)
-        self.name = instance_name
-        self.unzipdir, self.md = _extracted(self.path)
-        self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages = []
-        idle = _IDLE.setdefault(self.unzipdir, [])
-        if idle:                          # fmpy's loading of the functions costs ~5 ms per object
-            self._slave = idle.pop()
-            self._slave.instanceName = instance_name
-        else:
-            self._slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                                    modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                    instanceName=instance_name)
-        self._pooled = False
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = _LOGGER
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._key = next(_KEYS)
-        self._callbacks.componentEnvironment = self._key
-        _INSTANCES[self._key] = self
-        addLoggerProxy(ctypes.byref(self._callbacks))   # formats the variadic message in C
-        self.parameters = dict(parameters or {})
-        self.logging = bool(logging)
-        unknown = set(self.parameters) - set(self.variables)
-        if unknown:
-            raise KeyError(f"{instance_name}: no variable(s) {', '.join(sorted(unknown))} "
-                           f"in {os.path.basename(self.path)}")
-        self._instantiated = False
-        self._initialized = False
-        dll = self._slave.dll
-        self._set_real = _SET(("fmi2SetReal", dll))
-        self._get_real = _SET(("fmi2GetReal", dll))
-        self._get_boolean = _SET(("fmi2GetBoolean", dll))
-        self._do_step = _STEP(("fmi2DoStep", dll))
-        self.component = None
-
-    # -- logging and errors --------------------------------------------------
-
-    def _log(self, status, category, message):
-        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
-
-    def last_reason(self):
-        """The latest message with status warning or worse, or ''."""
-        for status, _, text in reversed(self.messages):
-            if status >= 1:
-                return text
-        return ""
-
-    def check(self, function, status):
-        """Raise :class:`FmuError` for a status worse than fmi2Warning (with the FMU's reason)."""
-        if status > 1:
-            raise FmuError(self.name, function, status, self.last_reason())
-
-    def _call(self, function, *args):
-        try:
-            getattr(self._slave, function)(*args)
-        except FMICallException as exc:
-            raise FmuError(self.name, f"fmi2{function[0].upper()}{function[1:]}", exc.status,
-                           self.last_reason()) from None
-
-    # -- lifecycle -----------------------------------------------------------
-
-    def vr(self, name):
-        """Value reference of a variable, by name."""
-        try:
-            return self.variables[name].valueReference
-        except KeyError:
-            raise KeyError(f"{self.name}: no variable {name!r}") from None
-
-    def initialize(self, start_time, start_values=None):
-        """Instantiate, set start values, enter and exit initialization mode.
-
-        Raises :class:`FmuError` with the FMU's reason if a call fails (for
-        example an invalid parameter refused when initialization ends).
-        """
-        try:
-            self._slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging)
-        except Exception:
-            raise FmuError(self.name, "fmi2Instantiate", 4, self.last_reason()) from None
-        self.component = self._slave.component
-        self._instantiated = True
-        self.reinitialize(start_time, start_values)
-
-    # -- FMU state and reset (fmpy's calls, with the FMU's reason on failure) -----
-
-    def get_state(self):
-        """``fmi2GetFMUstate``: an opaque handle of the whole state."""
-        return self._state_call("getFMUstate")
-
-    def set_state(self, state):
-        self._state_call("setFMUstate", state)
-
-    def free_state(self, state):
-        self._state_call("freeFMUstate", state)
-
-    def serialize_state(self, state):
-        """``fmi2SerializeFMUstate``: the state as bytes."""
-        return bytes(self._state_call("serializeFMUstate", state))
-
-    def deserialize_state(self, data):
-        return self._state_call("deSerializeFMUstate", bytes(data))
-
-    def reset(self):
-        """``fmi2Reset``; the instance is then as freshly instantiated (call initialize again)."""
-        self._state_call("reset")
-        self._initialized = False
-
-    def reinitialize(self, start_time, start_values=None):
-        """Set up, set start values and end initialization of an instantiated (or reset) FMU."""
-        self._call("setupExperiment", None, start_time)
-        self._call("enterInitializationMode")
-        for name, value in dict(self.parameters, **(start_values or {})).items():
-            self.set(name, value)
-        self._call("exitInitializationMode")
-        self._initialized = True
-
-    def set(self, name, value):
-        """Set one variable by name, with the call that fits its type."""
-        var = self.variables[name]
-        if var.type == "Real":
-            self._call("setReal", [var.valueReference], [float(value)])
-        elif var.type in ("Integer", "Enumeration"):
-            self._call("setInteger", [var.valueReference], [int(value)])
-        elif var.type == "Boolean":
-            self._call("setBoolean", [var.valueReference], [bool(value)])
-        else:
-            self._call("setString", [var.valueReference], [str(value)])
-
-    def _state_call(self, function, *args):
-        try:
-            return getattr(self._slave, function)(*args)
-        except FMICallException as exc:
-            raise FmuError(self.name, f"fmi2{function[0].upper()}{function[1:]}", exc.status,
-                           self.last_reason()) from None
-
-    def get(self, names):
-        """Values of Real, Integer or Boolean variables, by name, as a list."""
-        out = []
-        for name in names:
-            var = self.variables[name]
-            if var.type == "Real":
-                out.append(self._slave.getReal([var.valueReference])[0])
-            elif var.type == "Boolean":
-                out.append(bool(self._slave.getBoolean([var.valueReference])[0]))
-            else:
-                out.append(self._slave.getInteger([var.valueReference])[0])
-        return out
-
-    def close(self):
-        """Terminate (if initialized) and free the instance.
-
-        Never raises: teardown after a failure must not hide the failure.
-        """
-        try:
-            if self._initialized:
-                try:
-                    self._slave.terminate()
-                except FMICallException:
-                    pass
-            if self._instantiated:
-                # fmi2FreeInstance without fmpy's freeLibrary: the loaded object is kept for
-                # the next instance of this FMU in the process
-                self._slave.fmi2FreeInstance(self._slave.component)
-        finally:
-            freed = self._instantiated
-            self._instantiated = self._initialized = False
-            _INSTANCES.pop(self._key, None)
-            if freed and not self._pooled:    # the freed object serves the next instance
-                self._pooled = True
-                _IDLE.setdefault(self.unzipdir, []).append(self._slave)
-
-    # -- per-step calls on raw addresses ----------------------------------------
-
-    def set_real_at(self, vrs, address, n):
-        """``fmi2SetReal`` of ``n`` values read from the float64 buffer at ``address``."""
-        self.check("fmi2SetReal", self._set_real(self.component, vrs, n, address))
-
-    def get_real_at(self, vrs, address, n):
-        """``fmi2GetReal`` of ``n`` values written to the float64 buffer at ``address``."""
-        self.check("fmi2GetReal", self._get_real(self.component, vrs, n, address))
-
-    def get_boolean_at(self, vrs, address, n):
-        """``fmi2GetBoolean`` of ``n`` values written to the fmi2Boolean (int) buffer at ``address``."""
-        self.check("fmi2GetBoolean", self._get_boolean(self.component, vrs, n, address))
-
-    def do_step(self, t, h):
-        self.check("fmi2DoStep", self._do_step(self.component, t, h, 1))
-
-    def raw_addresses(self):
-        """``(component, fmi2SetReal, fmi2DoStep, fmi2GetReal, fmi2GetBoolean)`` as raw
-        addresses, for the C loop."""
-        dll = self._slave.dll
-        return (self.component, *(ctypes.cast(getattr(dll, f), ctypes.c_void_p).value
-                                  for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal",
-                                            "fmi2GetBoolean")))
-
-    def raw_calls(self):
-        """The per-step fast path: ``(component, set_real, do_step, get_real, get_boolean)``,
-        plain ctypes functions taking raw addresses and returning the status (check it with
-        :meth:`check`)."""
-        return self.component, self._set_real, self._do_step, self._get_real, self._get_boolean
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
+        return Fmu2(path, instance_name, parameters, logging, extracted=extracted)
+    raise FmuError(instance_name, "fmiInstantiate", 4, f"{os.path.basename(str(path))} is an FMI "
+                   f"{version} FMU: this harness runs FMI 2.0 co-simulation FMUs")

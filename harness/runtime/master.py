@@ -37,7 +37,6 @@ from .signals import Source
 __all__ = ["Connection", "RunError", "Result", "Algorithm", "Recorder", "run", "ORDERS"]
 
 ORDERS = ("gauss-seidel", "jacobi")
-_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2GetBoolean")
 
 
 @dataclass(frozen=True)
@@ -173,10 +172,10 @@ class Algorithm:
         The steps run in chunks of at most ``rows - 1`` (the ring's rows);
         after each, ``recorder.keep_range(a, b)`` is given its completed steps
         (also those before a failed call). The loop is the compiled one of
-        :mod:`harness.fastloop` where a C compiler exists, else the same calls
-        from Python.
+        :mod:`.fastloop` where a C compiler exists and every FMU's wrapper takes it
+        (``COMPILED_LOOP``: its FMI version's prototypes), else the same calls from Python.
         """
-        fast = loop()
+        fast = loop() if all(p.fmu.COMPILED_LOOP for p in self.sequence) else None
         ports = None
         if fast is not None:
             ports, self._keep = ports_of(self)
@@ -191,8 +190,9 @@ class Algorithm:
             if fast is not None:
                 failed = fast(ports, len(self.sequence), k, end, self.rows, k, self.t0, self.h,
                               ctypes.byref(which), ctypes.byref(status))
-                failure = None if failed < 0 else (failed, self.sequence[which.value // 4].fmu,
-                                                    _CALLS[which.value % 4], status.value)
+                culprit = self.sequence[which.value // 4].fmu if failed >= 0 else None
+                failure = None if failed < 0 else (failed, culprit, culprit.CALLS[which.value % 4],
+                                                   status.value)
             else:
                 failure = self._python_steps(k, end, k)
             done = end if failure is None else failure[0]
@@ -229,17 +229,17 @@ class Algorithm:
                     in_flat[base + col] = src_flat[(nxt if same else row) * src_n + scol]
                 s = set_real(comp, in_vrs, n_in, in_addr + row * in_stride)
                 if s > 1:
-                    return k, fmu, "fmi2SetReal", s
+                    return k, fmu, fmu.CALLS[0], s
                 s = do_step(comp, t, h, 1)
                 if s > 1:
-                    return k, fmu, "fmi2DoStep", s
+                    return k, fmu, fmu.CALLS[1], s
                 s = get_real(comp, out_vrs, n_out, out_addr + nxt * out_stride)
                 if s > 1:
-                    return k, fmu, "fmi2GetReal", s
+                    return k, fmu, fmu.CALLS[2], s
                 if n_bout:
                     s = get_boolean(comp, bout_vrs, n_bout, bout_addr + nxt * bout_stride)
                     if s > 1:
-                        return k, fmu, "fmi2GetBoolean", s
+                        return k, fmu, fmu.CALLS[3], s
         return None
 
     def columns(self):

@@ -7,7 +7,8 @@ channel, so the same seed gives the same noise whatever else is drawn.
 
 import numpy as np
 
-__all__ = ["times", "steps", "white_noise", "band_limited_noise", "parse_at"]
+__all__ = ["times", "steps", "white_noise", "band_limited_noise", "Source", "Piecewise",
+           "WhiteSource", "BandSource", "SumSource"]
 
 
 def times(n, h, t0=0.0):
@@ -25,15 +26,6 @@ def steps(n, h, changes, initial=0.0, t0=0.0):
     out = np.full(n, float(initial))
     for at, value in sorted(changes):
         out[t >= at - 1e-9 * h] = float(value)
-    return out
-
-
-def load_steps(n, h, loads, t0=0.0):
-    """Sum of load steps ``(time, magnitude)``: each adds ``magnitude`` from ``time`` on."""
-    t = times(n, h, t0)
-    out = np.zeros(n)
-    for at, value in loads:
-        out[t >= at - 1e-9 * h] += float(value)
     return out
 
 
@@ -57,15 +49,6 @@ def band_limited_noise(n, h, sigma, cutoff_hz, seed, channel=0, order=2):
     return BandSource(h, sigma, cutoff_hz, seed, channel, order).take(n)
 
 
-def parse_at(text):
-    """Parse ``'VALUE@TIME'`` (as in ``--load 0.2@0.15``) into ``(time, value)``."""
-    try:
-        value, at = text.split("@")
-        return float(at), float(value)
-    except ValueError:
-        raise ValueError(f"expected VALUE@TIME, for example 0.2@0.15, got {text!r}") from None
-
-
 class Source:
     """An input signal drawn in order, chunk by chunk (:meth:`take`), for runs too long to hold
     it whole: the samples are those of the array functions above, value for value."""
@@ -76,7 +59,8 @@ class Source:
 
 
 class Piecewise(Source):
-    """``steps`` (or, with ``add``, ``load_steps``) chunk by chunk."""
+    """:func:`steps` chunk by chunk; with ``add`` the changes add up (load steps: each adds its
+    magnitude from its time on)."""
 
     def __init__(self, h, changes, initial=0.0, t0=0.0, add=False):
         self.h, self.t0, self.initial, self.add = h, t0, float(initial), add

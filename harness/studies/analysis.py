@@ -30,7 +30,7 @@ from ...interface.parameters import MAGLEV_SPEC
 from ..runtime.fmu import Fmu
 
 __all__ = ["Design", "read_design", "loops", "margins", "closed_loop_stable", "encirclements",
-           "nyquist_curve", "nyquist_contour", "sensitivities"]
+           "nyquist_contour", "sensitivities"]
 
 #: The integrated output C' = [1, 0] of the scalar maglev controller: the core's.
 C_INT = np.asarray(MAGLEV_SPEC.Cp, dtype=float)
@@ -140,14 +140,6 @@ def encirclements(L, n=20000):
         points = 1e-7 + 1j * np.concatenate([-side[::-1], side])
     phase = np.unwrap(np.angle(1.0 + np.asarray(L(points)).reshape(-1)))
     return int(round((phase[-1] - phase[0]) / (2 * np.pi)))
-
-
-def nyquist_curve(L, f_min=0.1, n=4000):
-    """``(f_hz, L(j 2 pi f))`` from ``f_min`` up to Nyquist's frequency (or 1 MHz)."""
-    f_max = 0.5 / L.dt if L.isdtime() else 1e6
-    f = np.logspace(np.log10(f_min), np.log10(f_max), n)
-    resp = L(np.exp(2j * np.pi * f * L.dt) if L.isdtime() else 2j * np.pi * f)
-    return f, np.asarray(resp).reshape(-1)
 
 
 def nyquist_contour(L, f_min=1e-4, n=3000, indent=None):
