@@ -1,14 +1,17 @@
-"""The pythonfmu slaves, generic over a variable table (:class:`multiscale_fmu.interface.spec.Interface`).
+"""The Python flavour's FMI 2.0 binding: pythonfmu slaves in front of the models of :mod:`.model`.
 
 :func:`slave_class` makes the slave class of an FMU: the paper's x-axis with the first
 version's scalar names (``MultiscaleController``, ``MaglevPlant``) or any spec with FMI 2.0
-structured names; the build writes the script that calls it into each FMU. Variable values
-live in one list indexed by value reference, as in the native flavour.
+structured names; the build writes the script that calls it into each FMU. This module is
+the protocol (the variables registered with pythonfmu, typed get and set by value reference,
+the FMU state, the error state and its log messages); the model (:class:`~.model.ControllerModel`,
+:class:`~.model.PlantModel`) knows no FMI version. Variable values live in one block of
+doubles indexed by value reference, as in the native flavour.
 
 Error handling: pythonfmu turns any Python exception into fmi2Fatal and drops
 its text unless logging is on. The slaves therefore never let an exception
 escape. They log the reason with status fmi2Error and return normally (or
-False from ``do_step``); the FMU's binary shim (``shim/fmi2_shim.c``) sees the
+False from ``do_step``); the FMU's binary shim (``slaves/fmi2_shim.c``) sees the
 error-status message and returns fmi2Error from that call. Once failed, an
 instance stays failed: every later ``do_step`` repeats the reason.
 """
@@ -22,18 +25,12 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 from pythonfmu import Boolean, Integer, Real, String
 
-from ..control.law import SampleClock
-from ..control.plant import GapClosed, NonFiniteState
-from ..interface.parameters import build_controller, build_plant, num
+from .model import ControllerModel, InvalidInput, PlantModel
 from .sharing import check_shared_copy
 
 
 __all__ = ["slave_class", "controller_class", "plant_class", "hold_module_globals", "TableSlave",
            "AUTHOR"]
-
-
-class InvalidInput(ValueError):
-    """An input that initialization cannot take (a non-finite measurement noise)."""
 
 
 AUTHOR = "multiscale-fmu project"
@@ -74,6 +71,7 @@ class TableSlave(Fmi2Slave):
     """Base class of the slaves: registers ``INTERFACE``'s variables and checks the protocol."""
 
     INTERFACE = None
+    MODEL = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -81,7 +79,6 @@ class TableSlave(Fmi2Slave):
         if self.resources:          # an FMU's instance: it must run the code it carries
             check_shared_copy(Path(self.resources) / "multiscale_fmu")
         self.failure = None
-        self.t_next = 0.0             # the start time: fmi2SetupExperiment's, or 0
         self.initialized = False
         self.in_initialization = False
         if any(v.type == "String" for v in iface.variables):
@@ -107,6 +104,7 @@ class TableSlave(Fmi2Slave):
                           if v.causality in ("output", "calculatedParameter")}
         self._inputs_real = {vr for vr, v in enumerate(variables)
                              if v.causality == "input" and v.type == "Real"}
+        self.model = self.MODEL(iface, self.values)
         self.announce_values()
 
     #: What the shim may do with each value: a Real input (set any time), parameter (set
@@ -137,7 +135,7 @@ class TableSlave(Fmi2Slave):
             return [0.0] * len(vrs)
         if self.in_initialization and not self._computed.isdisjoint(vrs):
             try:
-                self._initialize(commit=False)   # the initial unknowns from the current parameters
+                self.model.initialize(commit=False)   # the initial unknowns from the parameters
             except Exception as exc:  # an escaping exception would be fmi2Fatal
                 self.refuse(f"fmi2GetReal: the initial outputs and calculated parameters cannot be "
                             f"computed from the current parameters and inputs: {exc}")
@@ -206,9 +204,9 @@ class TableSlave(Fmi2Slave):
     def _get_fmu_state(self):
         values = [int(v) if var.type in ("Integer", "Boolean") else v
                   for v, var in zip(self.values, self.INTERFACE.variables)]
-        return {"values": values, "failure": self.failure, "t_next": self.t_next,
+        return {"values": values, "failure": self.failure, "t_next": self.model.t_next,
                 "initialized": self.initialized, "in_initialization": self.in_initialization,
-                "internal": self.internal_state()}
+                "internal": self.model.internal_state()}
 
     def _set_fmu_state(self, state):
         try:
@@ -219,8 +217,10 @@ class TableSlave(Fmi2Slave):
         for key, value in restored.items():
             if key == "values":
                 self.values[:] = [float(v) for v in value]     # in place: the shim reads this block
-            else:
+            elif key in ("failure", "initialized", "in_initialization"):
                 setattr(self, key, value)
+            else:                                              # t_next and the model's own
+                setattr(self.model, key, value)
 
     def _checked_state(self, state):
         """The attributes a state sets, each checked (nothing is set before all are valid)."""
@@ -244,7 +244,7 @@ class TableSlave(Fmi2Slave):
             raise ValueError("internal: does not match initialized")
         return dict(values=list(values), failure=failure, t_next=t_next, initialized=initialized,
                     in_initialization=state["in_initialization"],
-                    **self.checked_internal(list(values), state["internal"]))
+                    **self.model.checked_internal(list(values), state["internal"]))
 
     @classmethod
     def _fmu_state_from_bytes(cls, data):
@@ -256,44 +256,23 @@ class TableSlave(Fmi2Slave):
         except Exception:  # noqa: BLE001
             return {}
 
-    def internal_state(self):
-        """JSON-serializable state beyond the variables (None before initialization)."""
-        raise NotImplementedError
-
-    def checked_internal(self, values, internal):
-        """The model's attributes from ``internal_state``'s output, rebuilt and checked."""
-        raise NotImplementedError
-
     def fail(self, reason):
         """Log ``reason`` with status fmi2Error and keep the instance failed."""
         self.failure = str(reason)
         self.log(f"{self.instance_name}: {self.failure}", Fmi2Status.error)
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.t_next = float(start_time)
-
-    def check_step(self, t, h):
-        """Reject a step after a failure, at a wrong communication point or with h <= 0."""
-        if self.failure is not None:
-            raise RuntimeError(f"instance is in the error state: {self.failure}")
-        if not -math.inf < t < math.inf:
-            raise ValueError(f"expected a finite currentCommunicationPoint, got {t!r}")
-        if not 0.0 < h < math.inf:
-            raise ValueError(f"expected communicationStepSize > 0, got {h!r}")
-        if abs(t - self.t_next) > 1e-9 * (h + abs(t)):
-            raise ValueError(f"expected currentCommunicationPoint = {self.t_next!r}, "
-                             f"got {t!r}")
+        self.model.t_next = float(start_time)
 
     def do_step(self, current_time, step_size):
         try:
-            self._step(current_time, step_size)
+            if self.failure is not None:
+                raise RuntimeError(f"instance is in the error state: {self.failure}")
+            self.model.step(current_time, step_size)
             return True
         except Exception as exc:  # an escaping exception would be fmi2Fatal
             self.fail(f"fmi2DoStep: {exc}")
             return False
-
-    def _step(self, t, h):
-        raise NotImplementedError
 
     def enter_initialization_mode(self):
         self.in_initialization = True
@@ -301,7 +280,7 @@ class TableSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         self.in_initialization = False
         try:
-            self._initialize()
+            self.model.initialize()
             self.initialized = True
         except InvalidInput as exc:
             self.fail(f"invalid input: {exc}")
@@ -313,174 +292,18 @@ class TableSlave(Fmi2Slave):
             self.fail(f"initialization failed ({type(exc).__name__}): {exc}")
             self.initialized = False
 
-    def _initialize(self, commit=True):
-        """Design (or build) from the parameters, set the outputs and calculated parameters;
-        ``commit`` False: only those values (a preview in initialization mode)."""
-        raise NotImplementedError
-
-    def _inputs(self, vrs, names):
-        """Input values, refused unless every one is finite."""
-        values = self.values
-        out = [values[vr] for vr in vrs]
-        if not all(map(math.isfinite, out)):
-            bad = ", ".join(f"{names[vr].name} = {num(values[vr])}" for vr in vrs)
-            raise ValueError(f"inputs must be finite, got {bad}")
-        return out
 
 
 class ControllerSlave(TableSlave):
-    """The sampled control law of :mod:`multiscale_fmu.control.law`: designs when initialization ends,
-    samples at its own instants ``t0 + j Ts`` inside ``do_step``."""
+    """The controller's slave: :class:`~.model.ControllerModel` behind FMI 2.0."""
 
-    def __init__(self, **kwargs):
-        self.law = self.clock = None
-        super().__init__(**kwargs)
-        iface = self.INTERFACE
-        self._in = iface.vrs("r") + iface.vrs("y")       # w = [r; y]
-        self._out = iface.vrs("u") + iface.vrs("xm") + iface.vrs("xi")
-        self._calculated = [(vr, v.targets[0]) for vr, v in enumerate(iface.variables)
-                            if v.causality == "calculatedParameter"]
-
-    def _initialize(self, commit=True):
-        law, design = build_controller(self.INTERFACE, self.values)
-        gains = {"K_C": design.K_C, "K_I": design.K_I, "N_x": design.N_x, "N_u": design.N_u}
-        for vr, (key, i, j) in self._calculated:
-            self.values[vr] = float(gains[key][i, j])
-        self._outputs(law)
-        if commit:
-            self.law, self.clock = law, SampleClock(self.t_next, law.Ts)
-
-    def internal_state(self):
-        if self.law is None:
-            return None
-        return {"law": self.law.get_state(), "clock": [self.clock.t0, self.clock.j]}
-
-    def checked_internal(self, values, internal):
-        if internal is None:
-            return {"law": None, "clock": None}
-        law, _ = build_controller(self.INTERFACE, values)     # same parameters, same design
-        if not isinstance(internal, dict) or set(internal) != {"law", "clock"}:
-            raise ValueError("internal: expected law and clock")
-        law.set_state(internal["law"])
-        t0, j = internal["clock"]
-        if not (isinstance(t0, (int, float)) and math.isfinite(t0) and isinstance(j, int)
-                and not isinstance(j, bool) and 0 <= j <= 2 ** 53):
-            raise ValueError("clock: t0 must be finite and j a count of samples")
-        clock = SampleClock(t0, law.Ts)
-        clock.j, clock.t_next = j, t0 + j * law.Ts
-        return {"law": law, "clock": clock}
-
-    def _outputs(self, law=None):
-        values, law = self.values, law or self.law
-        for vr, value in zip(self._out, law.u + law.s):
-            values[vr] = value
-
-    def _step(self, t, h):
-        self.check_step(t, h)
-        law = self.law
-        if law is None:
-            raise RuntimeError("fmi2DoStep before initialization ended")
-        w = self._inputs(self._in, self.INTERFACE.variables)
-        clock = (self.clock.j, self.clock.t_next)
-        samples = self.clock.due(t, h)
-        if samples:
-            snap = law.snapshot()
-            for _ in range(samples):
-                law.sample(w)
-            for vr, value in zip(self._out, law.u):
-                if not math.isfinite(value):
-                    # refused, and nothing of the step kept: the state is the one before it
-                    law.restore(snap)
-                    self.clock.j, self.clock.t_next = clock
-                    raise ValueError(f"the command {self.INTERFACE.variables[vr].name} is not "
-                                     f"finite ({num(value)}): the inputs are too large for this design")
-            self._outputs()
-        self.t_next = t + h
+    MODEL = ControllerModel
 
 
 class PlantSlave(TableSlave):
-    """``x' = A x + B (u + d)``, ``y = x + n``, advanced by the exact ZOH of each communication
-    step (u + d held over the step): any step size gives the exact sampled trajectory."""
+    """The plant's slave: :class:`~.model.PlantModel` behind FMI 2.0."""
 
-    def __init__(self, **kwargs):
-        self.plant = None
-        super().__init__(**kwargs)
-        iface = self.INTERFACE
-        self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
-        self._y, self._x = iface.vrs("y"), iface.vrs("x")
-        self._at_stop = iface.slot(("at_stop",))
-
-    def _initialize(self, commit=True):
-        plant = build_plant(self.INTERFACE, self.values)
-        names = self.INTERFACE.variables
-        for vr in self._n:                # y = x + n from the first output on
-            if not math.isfinite(self.values[vr]):
-                raise InvalidInput(f"{names[vr].name}: the measurement noise must be finite, got "
-                                   f"{num(self.values[vr])}")
-        self._outputs(plant)
-        if commit:
-            self.plant = plant
-
-    def internal_state(self):
-        if self.plant is None:
-            return None
-        return {"x": list(self.plant.x), "history": [list(x) for x in self.plant.history],
-                "at_stop": self.plant.at_stop}
-
-    def checked_internal(self, values, internal):
-        if internal is None:
-            return {"plant": None}
-        plant = build_plant(self.INTERFACE, values)
-        if not isinstance(internal, dict) or set(internal) != {"x", "history", "at_stop"}:
-            raise ValueError("internal: expected x, history and at_stop")
-        finite = lambda x: (isinstance(x, list) and len(x) == plant.n and all(  # noqa: E731
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x))
-        x, history = internal["x"], internal["history"]
-        if not finite(x):
-            raise ValueError(f"x: expected {plant.n} finite numbers")
-        if not (isinstance(history, list) and len(history) == plant.delay and all(map(finite, history))):
-            raise ValueError(f"history: expected {plant.delay} states of {plant.n} finite numbers "
-                             "(the delay line)")
-        if not isinstance(internal["at_stop"], bool):
-            raise ValueError("at_stop: expected true or false")
-        plant.x = [float(v) for v in x]
-        plant.history = [[float(v) for v in h] for h in history]
-        plant.at_stop = internal["at_stop"]
-        return {"plant": plant}
-
-    def _outputs(self, plant):
-        values = self.values
-        y = plant.measured([values[vr] for vr in self._n])
-        for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
-            values[vr_x] = xj
-            values[vr_y] = yj
-        values[self._at_stop] = 1.0 if plant.at_stop else 0.0
-
-    def _step(self, t, h):
-        self.check_step(t, h)
-        if self.plant is None:
-            raise RuntimeError("fmi2DoStep before initialization ended")
-        names = self.INTERFACE.variables
-        values = self.values
-        u = [values[a] for a in self._u]
-        d = [values[b] for b in self._d]
-        f = [a + b for a, b in zip(u, d)]
-        if not all(map(math.isfinite, f)) or not all(map(math.isfinite, (values[vr] for vr in self._n))):
-            for vrs in (self._u, self._d, self._n):
-                self._inputs(vrs, names)             # raises naming the inputs
-            raise ValueError(f"the force u + d is not finite ({f})")
-        try:
-            self.plant.step(u, h, d)
-        except NonFiniteState as exc:
-            raise ValueError(f"the state {names[self._x[exc.index]].name} is not finite after the "
-                             f"step ({num(exc.value)}): the step of {h:g} s is too long for this "
-                             "plant, or its input too large") from None
-        except GapClosed as exc:
-            raise ValueError(f"force_model 1: the air gap of actuator {exc.index + 1} closed in "
-                             f"the step (g/gap = {num(exc.ratio)}): the stage hit the magnet "
-                             "(travel beyond the gap)") from None
-        self._outputs(self.plant)
-        self.t_next = t + h
+    MODEL = PlantModel
 
 
 def _slave_class(base, iface, description, version):

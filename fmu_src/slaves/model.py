@@ -1,0 +1,219 @@
+"""The Python flavour's model: an FMU instance's values and its lifecycle, knowing no FMI.
+
+:class:`ControllerModel` and :class:`PlantModel` hold an FMU's values in one block of doubles
+indexed by value reference (the binary shim reads and writes it directly) and do what the
+FMI functions ask of them: :meth:`Model.initialize` when initialization ends (the design, or
+the plant's stepper, from the parameters), :meth:`Model.step` over a communication step, and
+their state beyond the variables (:meth:`~Model.internal_state`, rebuilt and checked by
+:meth:`~Model.checked_internal`). Their refusals are exceptions whose messages name the
+variables; the FMI binding (:mod:`.fmi2`) turns them into statuses and log messages.
+"""
+
+import math
+
+from ..control.law import SampleClock
+from ..control.plant import GapClosed, NonFiniteState
+from ..interface.parameters import build_controller, build_plant, num
+
+__all__ = ["Model", "ControllerModel", "PlantModel", "InvalidInput"]
+
+
+class InvalidInput(ValueError):
+    """An input that initialization cannot take (a non-finite measurement noise)."""
+
+
+class Model:
+    """What both models share: the interface, the value block, the expected communication point."""
+
+    def __init__(self, iface, values):
+        self.iface, self.values = iface, values
+        self.t_next = 0.0             # the start time (the binding's setup), or 0
+
+    def check_point(self, t, h):
+        """Reject a step at a wrong communication point or with h <= 0."""
+        if not -math.inf < t < math.inf:
+            raise ValueError(f"expected a finite currentCommunicationPoint, got {t!r}")
+        if not 0.0 < h < math.inf:
+            raise ValueError(f"expected communicationStepSize > 0, got {h!r}")
+        if abs(t - self.t_next) > 1e-9 * (h + abs(t)):
+            raise ValueError(f"expected currentCommunicationPoint = {self.t_next!r}, "
+                             f"got {t!r}")
+
+    def initialize(self, commit=True):
+        """Design (or build) from the parameters, set the outputs and calculated parameters;
+        ``commit`` False: only those values (a preview in initialization mode)."""
+        raise NotImplementedError
+
+    def step(self, t, h):
+        """Advance over the communication step ``[t, t + h)``; raises with the reason."""
+        raise NotImplementedError
+
+    def internal_state(self):
+        """JSON-serializable state beyond the variables (None before initialization)."""
+        raise NotImplementedError
+
+    def checked_internal(self, values, internal):
+        """The model's attributes from ``internal_state``'s output, rebuilt and checked."""
+        raise NotImplementedError
+
+    def _inputs(self, vrs, names):
+        """Input values, refused unless every one is finite."""
+        values = self.values
+        out = [values[vr] for vr in vrs]
+        if not all(map(math.isfinite, out)):
+            bad = ", ".join(f"{names[vr].name} = {num(values[vr])}" for vr in vrs)
+            raise ValueError(f"inputs must be finite, got {bad}")
+        return out
+
+
+class ControllerModel(Model):
+    """The sampled control law of :mod:`multiscale_fmu.control.law`: designs when initialization ends,
+    samples at its own instants ``t0 + j Ts`` inside :meth:`step`."""
+
+    def __init__(self, iface, values):
+        self.law = self.clock = None
+        super().__init__(iface, values)
+        self._in = iface.vrs("r") + iface.vrs("y")       # w = [r; y]
+        self._out = iface.vrs("u") + iface.vrs("xm") + iface.vrs("xi")
+        self._calculated = [(vr, v.targets[0]) for vr, v in enumerate(iface.variables)
+                            if v.causality == "calculatedParameter"]
+
+    def initialize(self, commit=True):
+        law, design = build_controller(self.iface, self.values)
+        gains = {"K_C": design.K_C, "K_I": design.K_I, "N_x": design.N_x, "N_u": design.N_u}
+        for vr, (key, i, j) in self._calculated:
+            self.values[vr] = float(gains[key][i, j])
+        self._outputs(law)
+        if commit:
+            self.law, self.clock = law, SampleClock(self.t_next, law.Ts)
+
+    def internal_state(self):
+        if self.law is None:
+            return None
+        return {"law": self.law.get_state(), "clock": [self.clock.t0, self.clock.j]}
+
+    def checked_internal(self, values, internal):
+        if internal is None:
+            return {"law": None, "clock": None}
+        law, _ = build_controller(self.iface, values)     # same parameters, same design
+        if not isinstance(internal, dict) or set(internal) != {"law", "clock"}:
+            raise ValueError("internal: expected law and clock")
+        law.set_state(internal["law"])
+        t0, j = internal["clock"]
+        if not (isinstance(t0, (int, float)) and math.isfinite(t0) and isinstance(j, int)
+                and not isinstance(j, bool) and 0 <= j <= 2 ** 53):
+            raise ValueError("clock: t0 must be finite and j a count of samples")
+        clock = SampleClock(t0, law.Ts)
+        clock.j, clock.t_next = j, t0 + j * law.Ts
+        return {"law": law, "clock": clock}
+
+    def _outputs(self, law=None):
+        values, law = self.values, law or self.law
+        for vr, value in zip(self._out, law.u + law.s):
+            values[vr] = value
+
+    def step(self, t, h):
+        self.check_point(t, h)
+        law = self.law
+        if law is None:
+            raise RuntimeError("a step before initialization ended")
+        w = self._inputs(self._in, self.iface.variables)
+        clock = (self.clock.j, self.clock.t_next)
+        samples = self.clock.due(t, h)
+        if samples:
+            snap = law.snapshot()
+            for _ in range(samples):
+                law.sample(w)
+            for vr, value in zip(self._out, law.u):
+                if not math.isfinite(value):
+                    # refused, and nothing of the step kept: the state is the one before it
+                    law.restore(snap)
+                    self.clock.j, self.clock.t_next = clock
+                    raise ValueError(f"the command {self.iface.variables[vr].name} is not "
+                                     f"finite ({num(value)}): the inputs are too large for this design")
+            self._outputs()
+        self.t_next = t + h
+
+
+class PlantModel(Model):
+    """``x' = A x + B (u + d)``, ``y = x + n``, advanced by the exact ZOH of each communication
+    step (u + d held over the step): any step size gives the exact sampled trajectory."""
+
+    def __init__(self, iface, values):
+        self.plant = None
+        super().__init__(iface, values)
+        self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
+        self._y, self._x = iface.vrs("y"), iface.vrs("x")
+        self._at_stop = iface.slot(("at_stop",))
+
+    def initialize(self, commit=True):
+        plant = build_plant(self.iface, self.values)
+        names = self.iface.variables
+        for vr in self._n:                # y = x + n from the first output on
+            if not math.isfinite(self.values[vr]):
+                raise InvalidInput(f"{names[vr].name}: the measurement noise must be finite, got "
+                                   f"{num(self.values[vr])}")
+        self._outputs(plant)
+        if commit:
+            self.plant = plant
+
+    def internal_state(self):
+        if self.plant is None:
+            return None
+        return {"x": list(self.plant.x), "history": [list(x) for x in self.plant.history],
+                "at_stop": self.plant.at_stop}
+
+    def checked_internal(self, values, internal):
+        if internal is None:
+            return {"plant": None}
+        plant = build_plant(self.iface, values)
+        if not isinstance(internal, dict) or set(internal) != {"x", "history", "at_stop"}:
+            raise ValueError("internal: expected x, history and at_stop")
+        finite = lambda x: (isinstance(x, list) and len(x) == plant.n and all(  # noqa: E731
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x))
+        x, history = internal["x"], internal["history"]
+        if not finite(x):
+            raise ValueError(f"x: expected {plant.n} finite numbers")
+        if not (isinstance(history, list) and len(history) == plant.delay and all(map(finite, history))):
+            raise ValueError(f"history: expected {plant.delay} states of {plant.n} finite numbers "
+                             "(the delay line)")
+        if not isinstance(internal["at_stop"], bool):
+            raise ValueError("at_stop: expected true or false")
+        plant.x = [float(v) for v in x]
+        plant.history = [[float(v) for v in h] for h in history]
+        plant.at_stop = internal["at_stop"]
+        return {"plant": plant}
+
+    def _outputs(self, plant):
+        values = self.values
+        y = plant.measured([values[vr] for vr in self._n])
+        for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
+            values[vr_x] = xj
+            values[vr_y] = yj
+        values[self._at_stop] = 1.0 if plant.at_stop else 0.0
+
+    def step(self, t, h):
+        self.check_point(t, h)
+        if self.plant is None:
+            raise RuntimeError("a step before initialization ended")
+        names = self.iface.variables
+        values = self.values
+        u = [values[a] for a in self._u]
+        d = [values[b] for b in self._d]
+        f = [a + b for a, b in zip(u, d)]
+        if not all(map(math.isfinite, f)) or not all(map(math.isfinite, (values[vr] for vr in self._n))):
+            for vrs in (self._u, self._d, self._n):
+                self._inputs(vrs, names)             # raises naming the inputs
+            raise ValueError(f"the force u + d is not finite ({f})")
+        try:
+            self.plant.step(u, h, d)
+        except NonFiniteState as exc:
+            raise ValueError(f"the state {names[self._x[exc.index]].name} is not finite after the "
+                             f"step ({num(exc.value)}): the step of {h:g} s is too long for this "
+                             "plant, or its input too large") from None
+        except GapClosed as exc:
+            raise ValueError(f"force_model 1: the air gap of actuator {exc.index + 1} closed in "
+                             f"the step (g/gap = {num(exc.ratio)}): the stage hit the magnet "
+                             "(travel beyond the gap)") from None
+        self._outputs(self.plant)
+        self.t_next = t + h
