@@ -292,7 +292,7 @@ def test_matvec_is_the_left_to_right_sum_of_each_row():
 def test_beyond_is_the_stop_check_of_the_left_to_right_sums():
     """The plant's compiled stop check equals any(|row . z| >= limit) with the rows summed
     left to right (zero terms left out change no magnitude), at and around the limits."""
-    from multiscale_fmu.control.kernel import beyond
+    from multiscale_fmu.control.kernel import exceeds
 
     rng = np.random.default_rng(8)
     for m, n in ((1, 2), (3, 12), (6, 12)):
@@ -300,7 +300,7 @@ def test_beyond_is_the_stop_check_of_the_left_to_right_sums():
             M = rng.standard_normal((m, n)) * (rng.random((m, n)) < 0.5)
             M[rng.random((m, n)) < 0.2] = 1.0
             limits = rng.uniform(1e-4, 1e-2, m)
-            f = beyond(M.tolist(), limits.tolist())
+            f = exceeds(M.tolist(), limits.tolist())
             for scale in (1e-4, 3e-3, 1e-1):
                 z = (rng.standard_normal(n) * scale).tolist()
                 sums = []
@@ -313,11 +313,11 @@ def test_beyond_is_the_stop_check_of_the_left_to_right_sums():
             # exactly at a limit counts as beyond (the stop is reached)
             row = [0.0] * n
             row[0] = 1.0
-            g = beyond([row], [2.5e-3])
+            g = exceeds([row], [2.5e-3])
             assert g([2.5e-3] + [7.0] * (n - 1)) and not g([np.nextafter(2.5e-3, 0)] + [0.0] * (n - 1))
     for rows, limits in (([[1.0]], [0.0]), ([[1.0]], [float("inf")]), ([[1.0], [2.0]], [1.0]), ([], [])):
         with pytest.raises(ValueError, match="beyond"):
-            beyond(rows, limits)
+            exceeds(rows, limits)
 
 
 def test_the_compiled_rk4_is_the_readable_one_bit_for_bit():

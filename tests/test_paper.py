@@ -13,7 +13,7 @@ from multiscale_fmu.harness.studies.experiment import Claim, Experiment
 from multiscale_fmu.harness.studies.common import RUNS
 from multiscale_fmu.harness.studies.runner import EXPERIMENTS, run_paper
 from multiscale_fmu.harness.studies.plots import eng, time_scale
-from multiscale_fmu.harness.studies.report import claims
+from multiscale_fmu.harness.studies.report import claim_rows
 from multiscale_fmu.harness.runtime.scenario import MODES
 
 pytestmark = pytest.mark.fmu
@@ -67,7 +67,7 @@ def test_every_experiment_is_one_object_with_its_claims_and_figures():
 
 def test_the_report_rows_are_the_experiments_claims(paper):
     out, s = paper
-    rows = claims(s, EXPERIMENTS)
+    rows = claim_rows(s, EXPERIMENTS)
     expected = []
     for name, exp in EXPERIMENTS.items():
         for c in exp.claims:

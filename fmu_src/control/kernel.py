@@ -13,7 +13,7 @@ to a compensated sum in Python 3.12).
 
 import math
 
-__all__ = ["matvec", "beyond"]
+__all__ = ["matvec", "exceeds"]
 
 
 def matvec(M):
@@ -36,7 +36,7 @@ def matvec(M):
     return f
 
 
-def beyond(rows, limits):
+def exceeds(rows, limits):
     """``f(z) -> bool``: whether any ``|row . z| >= limit`` (rows of finite numbers, limits
     finite and > 0), compiled once like :func:`matvec`; a zero coefficient's term is left
     out (adding 0.0 changes no sum's magnitude)."""
@@ -55,7 +55,7 @@ def beyond(rows, limits):
     for row, limit in zip(rows, limits):
         terms = [z if c == 1.0 else f"{c!r} * {z}" for c, z in zip(row, names) if c != 0.0]
         tests.append(f"abs({' + '.join(terms) or '0.0'}) >= {limit!r}")
-    source = f"def beyond(z):\n    {', '.join(names)}, = z\n    return {' or '.join(tests)}\n"
+    source = f"def exceeds(z):\n    {', '.join(names)}, = z\n    return {' or '.join(tests)}\n"
     scope = {}
-    exec(compile(source, "<beyond>", "exec"), scope)       # noqa: S102 (numbers only)
-    return scope["beyond"]
+    exec(compile(source, "<exceeds>", "exec"), scope)       # noqa: S102 (numbers only)
+    return scope["exceeds"]

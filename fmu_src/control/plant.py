@@ -17,7 +17,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .errors import DesignError, DimensionError
-from .kernel import beyond, matvec
+from .kernel import exceeds, matvec
 
 __all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
            "em_force", "RK4_STEP"]
@@ -245,7 +245,7 @@ class PlantStepper:
         self._stops = [(i, t, tuple(float(v) for v in P[i]))
                        for i, t in enumerate(travel) if math.isfinite(t)]
         # the check of every step, compiled: is any stopped output at or beyond its stop?
-        self._beyond = beyond([row for _, _, row in self._stops],
+        self._exceeds = exceeds([row for _, _, row in self._stops],
                               [t for _, t, _ in self._stops]) if self._stops else None
         self._rate = (P @ self.A) if len(travel) else P          # d/dt P x = P A x (+ P B f)
         self.res = [0.0] * n if res is None else [float(v) for v in res]
@@ -338,7 +338,7 @@ class PlantStepper:
         if not all(map(math.isfinite, x)):
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
-        at_stop = self._beyond is not None and self._beyond(x) and self._stop(x)
+        at_stop = self._exceeds is not None and self._exceeds(x) and self._stop(x)
         if self.delay:
             self.history = self.history[1:] + [self.x]
         self.x, self.at_stop = x, at_stop

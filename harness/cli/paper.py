@@ -34,7 +34,7 @@ def add_parsers(add):
 
 def run_paper(args):
     from ..studies.paper import NOTES
-    from ..studies.report import claims, report_text
+    from ..studies.report import claim_rows, report_text
     from ..studies.runner import EXPERIMENTS, run_paper
 
     if args.pair or args.controller or args.plant or args.param:
@@ -54,7 +54,7 @@ def run_paper(args):
         summary = run_paper(args.fmus, out, only=args.only, flavour=args.flavour,
                             options={"monte_carlo": args.monte_carlo,
                                      "robustness_runs": args.robustness_runs})
-    for where, claim, paper, ours, verdict in claims(summary, EXPERIMENTS):
+    for where, claim, paper, ours, verdict in claim_rows(summary, EXPERIMENTS):
         print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
     args.record_extra = report_text(summary, EXPERIMENTS, NOTES)

@@ -7,10 +7,10 @@ caller passes (:data:`~.runner.EXPERIMENTS`); this module only lays them out.
 
 from pathlib import Path
 
-__all__ = ["write_report", "report_text", "claims"]
+__all__ = ["write_report", "report_text", "claim_rows"]
 
 
-def claims(s, experiments, beyond=None):
+def claim_rows(s, experiments, beyond=None):
     """Rows ``(section, claim, paper, ours, verdict)`` from the summary ``s``.
 
     Each experiment in ``s`` gives the rows of its claims (``experiments``: the
@@ -33,11 +33,11 @@ def report_text(summary, experiments, notes=(), figures=None):
              "plant FMUs at 5 kHz, and python-control on the gains read back from the "
              "controller FMU). Data: `summary.json` and one CSV per figure.", "",
              "| where | claim | paper | ours | verdict |", "|---|---|---|---|---|"]
-    for row in claims(summary, experiments, beyond=False):
+    for row in claim_rows(summary, experiments, beyond=False):
         lines.append("| " + " | ".join(str(c).replace("|", "/") for c in row) + " |")
     lines += ["", "Notes:", ""]
     lines += [f"- {note}" for note in notes] + [""]
-    further = claims(summary, experiments, beyond=True)
+    further = claim_rows(summary, experiments, beyond=True)
     if further:
         lines += ["## Beyond the paper", "",
                   "Questions the paper leaves open, asked of the same FMUs with their realism "
