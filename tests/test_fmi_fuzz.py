@@ -1,4 +1,4 @@
-"""The FMI 2.0 co-simulation contract of the four FMUs, judged by tests/fmi_fuzz.py.
+"""The FMI 2.0 co-simulation contract of the four FMUs, judged by the fuzz test (tests/fuzz/).
 
 A quick seeded subset of the fuzz test (40 sequences of up to ~40 calls per FMU) and
 targeted probes. Every call runs in a child process (several sequences per process;
@@ -14,7 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-import fmi_fuzz as F
+from fuzz import generator, judge, report, runner
 
 pytestmark = pytest.mark.fmu
 
@@ -29,20 +29,20 @@ PARTNER = {"MultiscaleController": "MaglevPlant", "MaglevPlant": "MultiscaleCont
 @pytest.fixture(scope="module")
 def fuzz_env(fmu_dir, tmp_path_factory):
     work = tmp_path_factory.mktemp("fmi_fuzz")
-    infos = F.prepare([fmu_dir / f"{name}.fmu" for name in NAMES], work)
+    infos = runner.prepare([fmu_dir / f"{name}.fmu" for name in NAMES], work)
     return {f.name: f for f in infos}, work
 
 
 @pytest.fixture(scope="module")
 def fuzz_reports(fuzz_env):
     infos, work = fuzz_env
-    reports = F.fuzz([infos[n] for n in NAMES], SEQUENCES, SEED, timeout=20.0, batch=10, jobs=JOBS,
-                     max_calls=MAX_CALLS, workdir=work)
+    reports = report.fuzz([infos[n] for n in NAMES], SEQUENCES, SEED, timeout=20.0, batch=10,
+                          jobs=JOBS, max_calls=MAX_CALLS, workdir=work)
     return {r.fmu: r for r in reports}
 
 
 def _explain(rep, fmu, fmu_dir):
-    return "\n" + F.format_report(rep, fmu, show=8, fmus_dir=fmu_dir)
+    return "\n" + report.format_report(rep, fmu, show=8, fmus_dir=fmu_dir)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -61,31 +61,35 @@ def test_sequences_are_reproducible_and_reach_every_function_and_state(fuzz_env)
     cov = Counter()
     for fmu in infos.values():
         for j in range(SEQUENCES):
-            seq = F.generate(fmu, SEED, j, MAX_CALLS)
-            assert seq.calls == F.generate(fmu, SEED, j, MAX_CALLS).calls
+            seq = generator.generate(fmu, SEED, j, MAX_CALLS)
+            assert seq.calls == generator.generate(fmu, SEED, j, MAX_CALLS).calls
             assert len(seq.calls) <= MAX_CALLS + 12
             cov.update(seq.expected_coverage)
     functions = {f for f, _ in cov}
-    assert functions >= set(F.ALL_FUNCTIONS) - {"GetVersion", "GetTypesPlatform"}, \
-        set(F.ALL_FUNCTIONS) - functions
+    assert functions >= set(judge.ALL_FUNCTIONS) - {"GetVersion", "GetTypesPlatform"}, \
+        set(judge.ALL_FUNCTIONS) - functions
     states = {s for _, s in cov}
-    assert states >= {F.S_START, F.S_INST, F.S_INIT, F.S_STEP, F.S_TERM, F.S_ERR, "NULL"}, states
-    for state in (F.S_INST, F.S_INIT, F.S_STEP, F.S_TERM, F.S_ERR):   # illegal calls in each state
-        illegal = {f for (f, s) in cov if s == state and f in F.ALLOWED and state not in F.ALLOWED[f]}
+    assert states >= {judge.S_START, judge.S_INST, judge.S_INIT, judge.S_STEP, judge.S_TERM,
+                      judge.S_ERR, "NULL"}, states
+    for state in (judge.S_INST, judge.S_INIT, judge.S_STEP, judge.S_TERM,
+                  judge.S_ERR):                                    # illegal calls in each state
+        illegal = {f for (f, s) in cov
+                   if s == state and f in judge.ALLOWED and state not in judge.ALLOWED[f]}
         assert len(illegal) >= 3, (state, illegal)
 
 
 # ---- targeted probes: each (probe, FMU) one child process --------------------------------
 
 PROBES = {
-    "dostep_arguments": lambda fmu, hexes: F.probe_dostep_arguments(fmu),
-    "protocol": lambda fmu, hexes: F.probe_protocol(fmu),
-    "set_output_and_calculated_parameter": lambda fmu, hexes: F.probe_set_computed(fmu),
-    "instantiate_arguments": lambda fmu, hexes: F.probe_instantiate(fmu),
-    "deserialize_garbage": lambda fmu, hexes: F.probe_deserialize(fmu, hexes.get(PARTNER[fmu.name])),
-    "large_inputs": lambda fmu, hexes: F.probe_large_inputs(fmu),
-    "plant_overflow": lambda fmu, hexes: F.probe_plant_overflow(fmu),
-    "null_component": lambda fmu, hexes: F.probe_null_component(fmu),
+    "dostep_arguments": lambda fmu, hexes: generator.probe_dostep_arguments(fmu),
+    "protocol": lambda fmu, hexes: generator.probe_protocol(fmu),
+    "set_output_and_calculated_parameter": lambda fmu, hexes: generator.probe_set_computed(fmu),
+    "instantiate_arguments": lambda fmu, hexes: generator.probe_instantiate(fmu),
+    "deserialize_garbage": lambda fmu, hexes: generator.probe_deserialize(
+        fmu, hexes.get(PARTNER[fmu.name])),
+    "large_inputs": lambda fmu, hexes: generator.probe_large_inputs(fmu),
+    "plant_overflow": lambda fmu, hexes: generator.probe_plant_overflow(fmu),
+    "null_component": lambda fmu, hexes: generator.probe_null_component(fmu),
 }
 CASES = [(p, n) for p in PROBES for n in NAMES if p != "plant_overflow" or "Plant" in n]
 
@@ -94,8 +98,9 @@ CASES = [(p, n) for p in PROBES for n in NAMES if p != "plant_overflow" or "Plan
 def probe_reports(fuzz_env):
     infos, work = fuzz_env
     with ThreadPoolExecutor(JOBS) as pool:
-        hexes = dict(zip(NAMES, pool.map(lambda n: F.foreign_state_hex(infos[n], workdir=work), NAMES)))
-        jobs = {(p, n): pool.submit(lambda p=p, n=n: F.run_probe(
+        hexes = dict(zip(NAMES, pool.map(lambda n: report.foreign_state_hex(infos[n], workdir=work),
+                                         NAMES)))
+        jobs = {(p, n): pool.submit(lambda p=p, n=n: report.run_probe(
             infos[n], PROBES[p](infos[n], hexes), timeout=20.0, workdir=work)) for p, n in CASES}
         return {key: job.result() for key, job in jobs.items()}, hexes
 
@@ -145,13 +150,14 @@ def test_runner_attributes_crashes_hangs_and_exit_crashes(tmp_path):
     (root / "fake.c").write_text(FAKE)
     subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(root / "binaries/linux64/Fake.so"),
                     str(root / "fake.c")], check=True)
-    fmu = F.FmuInfo(root, "Fake", "Fake", "{guid}", "native", "generic", [], {}, {}, {}, [], dir=root)
+    fmu = runner.FmuInfo(root, "Fake", "Fake", "{guid}", "native", "generic", [], {}, {}, {}, [],
+                         dir=root)
     inst = lambda name="a": {"f": "Instantiate", "name": name}  # noqa: E731
     step = lambda h: {"f": "DoStep", "t": 0.0, "h": h}           # noqa: E731
     free = {"f": "FreeInstance"}
     seqs = [[inst(), step(1.0), free], [inst(), step(8.0), free], [inst(), step(1.0), free],
             [inst(), step(7.0), free], [inst(), step(9.0)], [inst(), free], [inst("exitcrash"), free]]
-    runs = F.run_sequences(fmu, seqs, timeout=2.0, batch=10, workdir=str(tmp_path))
+    runs = runner.run_sequences(fmu, seqs, timeout=2.0, batch=10, workdir=str(tmp_path))
     faults = [(r.fault["kind"], r.fault["call"], r.fault["how"]) if r.fault else None for r in runs]
     assert faults == [None, ("crash", 1, "signal 11"), None, ("hang", 1, "no output"),
                       ("crash", 1, "exit status 5"), None, ("exit crash", 2, "signal 6")]
