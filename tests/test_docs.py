@@ -1,6 +1,7 @@
-"""The documentation that is generated: the FMUs' variable tables in docs/variables/ are the
-generator's output from the same table as the modelDescription; the README links them and
-points to nothing outside the repository."""
+"""The documentation: the FMUs' variable tables in docs/variables/ are the generator's output
+from the same table as the modelDescription; the README is a guide (at most 250 lines) whose
+links, and those of the pages in docs/, point into the repository; the measurement pages are
+written by the commands they name (--record), which the tests run."""
 
 import re
 from pathlib import Path
@@ -26,10 +27,46 @@ def test_every_real_variable_has_a_unit_and_a_description():
                 assert v.unit, v.name
 
 
-def test_the_readme_links_the_tables_and_nothing_outside_the_repository():
+def test_the_readme_is_a_guide_that_links_only_into_the_repository():
     readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 250
     assert "docs/variables/MultiscaleController.md" in readme and "docs/variables/MaglevPlant.md" in readme
-    assert "../" not in readme and "shared/" not in readme
-    for link in re.findall(r"\]\(([^)#]+)\)", readme):
-        if not link.startswith("http"):
-            assert (ROOT / link).exists(), link
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        text = page.read_text()
+        assert "../" not in text and "shared/" not in text, page
+        for link in re.findall(r"\]\(([^)#]+)\)", text):
+            if not link.startswith("http"):
+                assert (page.parent / link).exists(), (page.name, link)
+
+
+MEASURED = {"results.md": "multiscale-fmu paper", "speed.md": "multiscale-fmu bench",
+            "robustness.md": "multiscale-fmu --flavour native sweep --preset robustness",
+            "fuzz.md": "python tests/fmi_fuzz.py"}
+
+
+def test_the_measurement_pages_name_the_command_that_wrote_them():
+    for name, command in MEASURED.items():
+        text = (ROOT / "docs" / name).read_text()
+        head = text.splitlines()[2]
+        assert head.startswith(f"Written by `{command}") and "--record docs/" + name in head, name
+
+
+def test_a_measuring_command_records_its_output(fmu_dir, tmp_path):
+    """demo --record: the page names the command, the machine, and holds the demo's own table."""
+    import contextlib
+    import io
+
+    from multiscale_fmu.harness.cli import main
+
+    page = tmp_path / "demo.md"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = main(["--fmus", str(fmu_dir), "demo", "--out", str(tmp_path / "d"), "--record", str(page)])
+    assert status == 0
+    text = page.read_text()
+    assert text.startswith("# The default co-simulation\n")
+    assert f"`multiscale-fmu --fmus {fmu_dir} demo --out {tmp_path / 'd'} --record {page}`" in text
+    assert "cores" in text and "numpy" in text
+    printed = out.getvalue()
+    table = printed[printed.index("run "):printed.index("recorded")].strip()
+    assert table.splitlines()[0] in text and "multiscale (q_int = 1e+12)" in text

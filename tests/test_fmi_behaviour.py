@@ -223,4 +223,7 @@ def test_fmus_of_different_builds_do_not_share_a_process(fmu_dir, tmp_path):
     out = proc.stdout
     assert "REFUSED" in out and "ACCEPTED" not in out, out
     assert "this FMU's multiscale_fmu/control/plant.py differs from it" in out, out
+    # one line, pythonfmu's "Fatal py exception encountered: [where]" wrapping left out by the shim
+    refused = next(line for line in out.splitlines() if line.startswith("REFUSED"))
+    assert "fmi2Instantiate returned NULL: ImportError: this process already runs" in refused, out
     assert "run this one in a process of its own" in out and "FIRST STILL RUNS" in out, out

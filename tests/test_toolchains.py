@@ -70,7 +70,7 @@ def test_ssp_runs_the_same_in_libcosim_and_in_the_harness(fmu_dir, libcosim_api)
 
 
 def test_fmpy_ssp_loads_our_archive(fmu_dir):
-    """fmpy.ssp runs the archive (it does not apply parameter bindings: see the README)."""
+    """fmpy.ssp runs the archive (it does not apply parameter bindings: see docs/design.md)."""
     from fmpy.ssp.simulation import simulate_ssp
     res = simulate_ssp(str(fmu_dir / "MultiscaleLoop.ssp"), stop_time=0.01, step_size=2e-4)
     assert "plant.x_pos" in res.dtype.names and "controller.u" in res.dtype.names

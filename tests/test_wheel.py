@@ -23,6 +23,14 @@ def installed(tmp_path_factory):
                            str(ROOT)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     (wheel,) = wheels.glob("multiscale_fmu-*.whl")
+    # every source file of the checkout is in the wheel, under the one import name
+    import zipfile
+
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for base, prefix in ((ROOT / "fmu_src", "multiscale_fmu"), (ROOT / "harness", "multiscale_fmu/harness")):
+        for f in base.rglob("*"):
+            if f.suffix in (".py", ".c", ".h", ".json") and "__pycache__" not in f.parts:
+                assert f"{prefix}/{f.relative_to(base).as_posix()}" in names, f
     env_dir = root / "venv"
     venv.create(env_dir, with_pip=True)
     proc = subprocess.run([str(env_dir / "bin" / "pip"), "install", "-q", str(wheel)],

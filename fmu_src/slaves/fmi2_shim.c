@@ -310,14 +310,42 @@ static unsigned long long checksum(const fmi2Byte *bytes, size_t n)
     return h;
 }
 
+/* pythonfmu reports an exception of the slave's own code (at fmi2Instantiate: the import
+ * of its script, the slave's constructor) as "Fatal py exception encountered: [where]\n
+ * Type("text")": pass it on as one line, "Type: text". Any other message is left as it is. */
+#define PY_EXCEPTION "Fatal py exception encountered: "
+
+static const char *python_reason(const char *message, char *buf, size_t len)
+{
+    const char *body, *open;
+    size_t n, k;
+    if (!message || strncmp(message, PY_EXCEPTION, strlen(PY_EXCEPTION)) != 0) return message;
+    body = strchr(message, '\n');
+    if (!body) return message;
+    body++;
+    n = strlen(body);
+    open = strchr(body, '(');
+    if (open && n >= 4 && body[n - 1] == ')' && (open[1] == '"' || open[1] == '\'') &&
+        body[n - 2] == open[1] && open + 2 <= body + n - 2)
+        snprintf(buf, len, "%.*s: %.*s", (int)(open - body), body,
+                 (int)(body + n - 2 - (open + 2)), open + 2);
+    else
+        snprintf(buf, len, "%s", body);
+    for (k = 0; buf[k]; ++k)
+        if (buf[k] == '\n') buf[k] = ' ';
+    return buf;
+}
+
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status,
                         fmi2String category, fmi2String message, ...)
 {
     Shim *s = (Shim *)env;
+    char clean[2000];
     if (status == fmi2OK && message && strncmp(message, VALUES_ANNOUNCEMENT, strlen(VALUES_ANNOUNCEMENT)) == 0) {
         take_values(s, message);      /* the shim's own: not the importer's */
         return;
     }
+    message = python_reason(message, clean, sizeof clean);
     if (status > s->worst) s->worst = status;
     if (status >= fmi2Error && message) snprintf(s->failure, sizeof s->failure, "%s", message);
     if (s->host.logger && (s->loggingOn || status >= fmi2Warning))

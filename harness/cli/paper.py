@@ -57,7 +57,8 @@ def run_paper(args):
     for where, claim, paper, ours, verdict in claim_rows(summary, EXPERIMENTS):
         print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
-    args.record_extra = report_text(summary, EXPERIMENTS, NOTES)
+    args.record_extra = report_text(summary, EXPERIMENTS, NOTES)    # its tables say it all
+    args.record_output = False
 
 
 def run_claims(args):

@@ -86,8 +86,9 @@ class recording:
     def write(self, extra=""):
         """Write the page (``extra``: Markdown after the output, e.g. the report's tables)."""
         command = " ".join(["multiscale-fmu"] + [shlex.quote(a) for a in self.argv])
+        output = self.buffer.getvalue() if getattr(self.args, "record_output", True) else ""
         write_page(self.args.record, TITLES.get(self.args.command, self.args.command), command,
-                   self.buffer.getvalue(), extra, self.machine, self.started)
+                   output, extra, self.machine, self.started)
 
 
 def write_page(path, title, command, output, extra="", where=None, started=None):

@@ -3,6 +3,7 @@
 import difflib
 import math
 import sys
+import time
 from pathlib import Path
 
 from ..runtime.files import write_json
@@ -116,8 +117,10 @@ def run(args):
         raise UsageError(f"argument --out: {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     print(f"sweep: {len(specs)} runs ({len(modes) if not args.preset else 4} modes) into {out}")
+    started = time.monotonic()
     rows = sw.run_sweep(specs, args.fmus, out, workers=args.workers, scheduler=args.scheduler,
                         progress=sys.stderr.isatty())
+    elapsed = time.monotonic() - started
     wanted = {s.key for s in specs}
     rows = [r for r in rows if r["key"] in wanted]
     varied = [k for k in sw.columns_of(specs, 0) if k not in ("key", "mode") and k not in sw.METRICS
@@ -129,4 +132,5 @@ def run(args):
                                     "spread": args.spread, "preset": args.preset, "seed": args.seed})
     print(table)
     failed = sum(r["status"].startswith("failed") for r in rows)
-    print(f"wrote {out}/runs.csv ({len(rows)} runs, {failed} failed), summary.md and figures")
+    print(f"wrote {out}/runs.csv ({len(rows)} runs, {failed} failed, {elapsed:.0f} s), summary.md "
+          "and figures")
