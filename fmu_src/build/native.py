@@ -26,12 +26,13 @@ __all__ = ["model_header", "constants_header", "build_native", "native_sources",
 
 NATIVE = SRC / "native"
 #: The FMI 2.0 binding of the native model code (the rest of native/ knows no FMI version).
-BINDING = {"fmi2_native.c", "fmi2_states.h"}
+BINDING = {"fmi2_native.c", "fmi2_states.h", "fmi2_checksum.h"}
 COMMON = ("fmi2_native.c", "variables.c", "rules.c", "linalg.c", "design.c")
 SOURCES = {"controller": COMMON + ("controller.c",), "plant": COMMON + ("plant.c",)}
-HEADERS = {"controller": ("native.h", "internal.h", "fmi2_states.h", "linalg.h", "design.h",
-                          "controller_state.h"),
-           "plant": ("native.h", "internal.h", "fmi2_states.h", "linalg.h", "design.h", "plant_state.h")}
+HEADERS = {"controller": ("native.h", "internal.h", "fmi2_states.h", "fmi2_checksum.h", "linalg.h",
+                          "design.h", "controller_state.h"),
+           "plant": ("native.h", "internal.h", "fmi2_states.h", "fmi2_checksum.h", "linalg.h",
+                     "design.h", "plant_state.h")}
 #: The generated headers of sources/: model.h (the variables, the design problem's entries, the
 #: parameter rules) and constants.h (the control core's constants).
 GENERATED = ("model.h", "constants.h")

@@ -68,6 +68,7 @@
 
 #include "fmi2Functions.h"
 #include "fmi2_states.h"
+#include "fmi2_checksum.h"
 
 #define INNER_LIBRARY "libpythonfmu-export.so"
 
@@ -296,19 +297,6 @@ typedef struct {
 #define SERIAL_GUID 64
 #define SERIAL_HEADER (sizeof SERIAL_MAGIC + sizeof(unsigned) + SERIAL_GUID + sizeof(int) \
                        + sizeof(double) + sizeof(unsigned long long))
-
-/* FNV-1a, 64 bits: the serialized state's check against garbage, truncation and tampering
- * (not a signature: the slave checks every field again when the state is set). */
-static unsigned long long checksum(const fmi2Byte *bytes, size_t n)
-{
-    unsigned long long h = 1469598103934665603ULL;
-    size_t k;
-    for (k = 0; k < n; ++k) {
-        h ^= (unsigned char)bytes[k];
-        h *= 1099511628211ULL;
-    }
-    return h;
-}
 
 /* pythonfmu reports an exception of the slave's own code (at fmi2Instantiate: the import
  * of its script, the slave's constructor) as "Fatal py exception encountered: [where]\n
@@ -782,7 +770,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
                       "(fmi2SerializedFMUstateSize)", size, SERIAL_HEADER + needed);
     status = settle(S(c), inner.fmi2SerializeFMUstate(S(c)->c, w->inner, bytes + SERIAL_HEADER, needed));
     if (status > fmi2Warning) return status;
-    sum = checksum(bytes + SERIAL_HEADER, needed);
+    sum = checksum((const unsigned char *)bytes + SERIAL_HEADER, needed);
     memcpy(p, SERIAL_MAGIC, sizeof SERIAL_MAGIC); p += sizeof SERIAL_MAGIC;
     memcpy(p, &version, sizeof version); p += sizeof version;
     memset(p, 0, SERIAL_GUID);
@@ -822,7 +810,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     memcpy(&t_next, bytes + sizeof SERIAL_MAGIC + sizeof version + SERIAL_GUID + sizeof machine,
            sizeof t_next);
     memcpy(&sum, bytes + SERIAL_HEADER - sizeof sum, sizeof sum);
-    if (sum != checksum(bytes + SERIAL_HEADER, size - SERIAL_HEADER))
+    if (sum != checksum((const unsigned char *)bytes + SERIAL_HEADER, size - SERIAL_HEADER))
         return refuse(S(c), "fmi2DeSerializeFMUstate: the state is damaged (truncated or altered: "
                       "its checksum does not match)");
     if (version != SERIAL_VERSION || !FMI2_STATE_VALID(machine) || machine == ST_FATAL ||

@@ -57,16 +57,8 @@ class Fmu2:
     ``CALLS`` names the per-step calls of :meth:`raw_calls` and :meth:`raw_addresses` in
     their order (the compiled loop's prototypes are FMI 2.0's, ``COMPILED_LOOP``).
 
-    Parameters
-    ----------
-    path : str or Path
-        The .fmu file.
-    instance_name : str
-    parameters : dict, optional
-        Start values by variable name (parameters and inputs), set in
-        initialization mode before it ends.
-    logging : bool
-        Pass ``loggingOn`` to the FMU; warnings and errors are recorded either way.
+    The parameters are :func:`.fmu.Fmu`'s, and ``extracted``: the FMU's ``(folder, model
+    description)``, extracted once per process by :mod:`.fmu`.
     """
 
     #: The per-step calls, as raw_calls() and raw_addresses() give them (after the component).

@@ -25,6 +25,7 @@
 #include "fmi2Functions.h"
 #include "model.h"
 #include "fmi2_states.h"
+#include "fmi2_checksum.h"
 
 typedef struct {
     State st;
@@ -459,19 +460,6 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 #define HEADER_SIZE (sizeof SERIAL_MAGIC + sizeof(unsigned) + GUID_SIZE + sizeof(unsigned) \
                      + sizeof(unsigned long long))
 
-/* FNV-1a, 64 bits: the serialized state's check against garbage, truncation and tampering
- * (not a signature: restore() checks every field it takes, whatever the check says). */
-static unsigned long long checksum(const fmi2Byte *bytes, size_t n)
-{
-    unsigned long long h = 1469598103934665603ULL;
-    size_t k;
-    for (k = 0; k < n; ++k) {
-        h ^= (unsigned char)bytes[k];
-        h *= 1099511628211ULL;
-    }
-    return h;
-}
-
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size)
 {
     BEGIN(fmi2SerializedFMUstateSize);
@@ -495,7 +483,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
     memcpy(p, &version, sizeof version); p += sizeof version;
     memcpy(p, MODEL_GUID, GUID_SIZE); p += GUID_SIZE;
     memcpy(p, &n, sizeof n); p += sizeof n;
-    sum = checksum((const fmi2Byte *)state, sizeof(State));
+    sum = checksum((const unsigned char *)state, sizeof(State));
     memcpy(p, &sum, sizeof sum); p += sizeof sum;
     memcpy(p, state, sizeof(State));
     return fmi2OK;
@@ -563,7 +551,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
         memcmp(bytes + sizeof SERIAL_MAGIC + sizeof version, MODEL_GUID, GUID_SIZE) != 0)
         return failf(in, "fmi2DeSerializeFMUstate: a state of another FMU or version (format %u, "
                      "expected %u; the GUID must be " MODEL_GUID ")", version, SERIAL_VERSION);
-    if (sum != checksum(bytes + HEADER_SIZE, sizeof(State)))
+    if (sum != checksum((const unsigned char *)bytes + HEADER_SIZE, sizeof(State)))
         return failf(in, "fmi2DeSerializeFMUstate: the state is damaged (truncated or altered: its "
                      "checksum does not match)");
     raw = (State *)malloc(sizeof(State));
