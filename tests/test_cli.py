@@ -173,3 +173,17 @@ def test_step_notes_a_plant_limit_the_controller_is_not_told(fmu_dir, tmp_path, 
     status, _, err = run(capsys, base + ["--param", "plant.u_max=6", "--param", "controller.u_max=6",
                                          "--out", tmp_path / "c"])
     assert status == 0 and "note:" not in err
+
+
+def test_output_folders_get_the_users_umask(fmu_dir, tmp_path):
+    """A run's folder is made private (mkdtemp's 0700) while it is written, then given the mode
+    the user's umask asks for, as any folder the user makes."""
+    import os
+
+    old = os.umask(0o022)
+    try:
+        assert main(["--fmus", str(fmu_dir), "step", "--mode", "multiscale", "--amplitude", "1e-3",
+                     "--duration", "0.01", "--out", str(tmp_path / "o")]) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "o").stat().st_mode & 0o777 == 0o755

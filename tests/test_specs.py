@@ -201,3 +201,17 @@ def test_the_six_axis_pair_under_saturation_and_the_nonlinear_force(spec_dir, pl
         assert np.max(np.abs(xi[before])) < 1e-15
         assert np.max(runs["multiscale"]["plant.x[1]"]) < 2.5e-3 * 0.9
     assert np.max(runs["conventional"]["plant.x[1]"]) >= 2.5e-3 * (1 - 1e-12)
+
+
+def test_a_shipped_spec_is_found_by_name_and_listed_by_the_help(tmp_path, capsys):
+    """build --spec NAME takes a spec shipped with the package (the path inside an installed
+    wheel is nobody's to know); --help lists the names."""
+    from multiscale_fmu.harness.cli import main
+
+    assert main(["--flavour", "native", "build", "--spec", "flexible_axis", "--out", str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.glob("*.fmu")) == ["FlexibleAxisControllerNative.fmu",
+                                                              "FlexibleAxisPlantNative.fmu"]
+    assert (tmp_path / "FlexibleAxisController.variables.md").is_file()   # native builds too
+    with pytest.raises(SystemExit):
+        main(["build", "--help"])
+    assert "flexible_axis, maglev_x, six_axis" in " ".join(capsys.readouterr().out.split())

@@ -54,6 +54,11 @@ def test_ssp_archive_structure(fmu_dir):
     assert len(root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)) == 3
     exp = root.find("ssd:DefaultExperiment", NS)
     assert float(exp.get("stopTime")) == pytest.approx(0.3)
+    # each flavour's archive names its own system
+    for name in ("MultiscaleLoop", "MultiscaleLoopNative"):
+        with zipfile.ZipFile(fmu_dir / f"{name}.ssp") as z:
+            ssd = ET.fromstring(z.read("SystemStructure.ssd"))
+        assert ssd.get("name") == name and ssd.find("ssd:System", NS).get("name") == name
     system = read_ssp(fmu_dir / "MultiscaleLoop.ssp")
     assert system.parameters["controller"] == {"r": 1e-3, "mode": 1, "q_int": 1e12}
     assert system.step_size == pytest.approx(2e-4)

@@ -101,5 +101,6 @@ def build(out_dir, native=False, spec=None, win64=None, python=True):
         controller.variables[vr].name: ("Real", float(v))
         for vr, v in zip(controller.vrs("r"), controller.spec.setpoint)}}
     for suffix, fmus in pairs.items():
-        built.append(write_ssp(out_dir / f"{name}{suffix}.ssp", name, dict(fmus), links, parameters))
+        built.append(write_ssp(out_dir / f"{name}{suffix}.ssp", f"{name}{suffix}", dict(fmus), links,
+                               parameters))
     return built

@@ -1,6 +1,7 @@
 """``build``: build, validate and smoke-run the FMUs."""
 
 import sys
+from pathlib import Path
 
 from .options import UsageError
 
@@ -11,9 +12,27 @@ def add_parsers(add):
     b = add("build", help="build, validate and smoke-run the FMUs")
     b.add_argument("--native", action="store_true", help="also the native C FMUs (--flavour native: "
                    "the native ones alone, without pythonfmu)")
-    b.add_argument("--spec", help="a plant spec (JSON): its controller and plant, both flavours")
+    b.add_argument("--spec", metavar="FILE|NAME", help="a plant spec: a JSON file, or the name of "
+                   f"a shipped one ({', '.join(shipped_specs())}): its controller and plant, both "
+                   "flavours")
     b.add_argument("--out", default="artifacts", help="output folder (default ./artifacts)")
     b.set_defaults(run=run)
+
+
+def shipped_specs():
+    """The names of the specs shipped with the package (``interface/specs/<name>.json``)."""
+    from ...interface.spec import SPEC_DIR
+
+    return sorted(p.stem for p in SPEC_DIR.glob("*.json"))
+
+
+def spec_file(text):
+    """``--spec``'s file: the path given, or a shipped spec by its name."""
+    from ...interface.spec import SPEC_DIR
+
+    if text is None or Path(text).exists() or text not in shipped_specs():
+        return text
+    return str(SPEC_DIR / f"{text}.json")
 
 
 def run(args):
@@ -21,7 +40,7 @@ def run(args):
     from ...interface.spec import SpecError
 
     try:
-        for fmu in build(args.out, native=args.native, spec=args.spec,
+        for fmu in build(args.out, native=args.native, spec=spec_file(args.spec),
                          python=args.flavour == "python"):
             print(f"built {fmu}")
     except SpecError as exc:

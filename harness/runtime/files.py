@@ -80,6 +80,9 @@ def output_folder(path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    umask = os.umask(0)                  # mkdtemp makes it 0700: give it the user's umask
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)
     (tmp / MARKER).write_text("written by multiscale-fmu; replaced as a whole by its next run\n")
     try:
         yield tmp
