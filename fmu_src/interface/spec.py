@@ -495,6 +495,20 @@ def _par(name, unit, description, start, *targets, type_="Real"):
     return Var(name, type_, "parameter", "fixed", unit, description, start, tuple(targets))
 
 
+def _model_rows(spec, unit, su, iu, whose):
+    """The parameters ``A[j,l]``, ``B[j,k]`` of the model, described as ``whose`` entries."""
+    n, r, sec = spec.n, spec.r, {"s": 1}
+    rows = [_par(f"A[{j + 1},{l + 1}]", unit(_combine((su[j], 1), (su[l], -1), (sec, -1))),
+                 f"{whose} A[{j + 1},{l + 1}]: d({spec.state_names[j]})/dt per "
+                 f"{spec.state_names[l]}", float(spec.A[j, l]), ("A", j, l))
+            for j in range(n) for l in range(n)]
+    rows += [_par(f"B[{j + 1},{k + 1}]", unit(_combine((su[j], 1), (iu[k], -1), (sec, -1))),
+                  f"{whose} B[{j + 1},{k + 1}]: d({spec.state_names[j]})/dt per "
+                  f"{spec.input_names[k]}", float(spec.B[j, k]), ("B", j, k))
+             for j in range(n) for k in range(r)]
+    return rows
+
+
 def _structured_controller(spec):
     n, r, p = spec.n, spec.r, spec.p
     su = [_exps(spec, u) for u in spec.state_units]
@@ -529,14 +543,7 @@ def _structured_controller(spec):
                  "(forward Euler)", 0.0, (("xi", i),)) for i in range(p)]
     rows += [_par("mode", None, _MODE_TEXT, 1, ("mode",), type_="Integer"),
              _par("design", None, _DESIGN_TEXT, 0, ("design",), type_="Integer")]
-    rows += [_par(f"A[{j + 1},{l + 1}]", unit(_combine((su[j], 1), (su[l], -1), (sec, -1))),
-                  f"Controller's plant model A[{j + 1},{l + 1}]: d({spec.state_names[j]})/dt "
-                  f"per {spec.state_names[l]}", float(spec.A[j, l]), ("A", j, l))
-             for j in range(n) for l in range(n)]
-    rows += [_par(f"B[{j + 1},{k + 1}]", unit(_combine((su[j], 1), (iu[k], -1), (sec, -1))),
-                  f"Controller's plant model B[{j + 1},{k + 1}]: d({spec.state_names[j]})/dt "
-                  f"per {spec.input_names[k]}", float(spec.B[j, k]), ("B", j, k))
-             for j in range(n) for k in range(r)]
+    rows += _model_rows(spec, unit, su, iu, "Controller's plant model")
     rows += [_par(f"Cp[{i + 1},{j + 1}]", unit(_combine((ou[i], 1), (su[j], -1))),
                   f"Tracked output {i + 1} ({spec.output_names[i]}) = sum of Cp[{i + 1},j] x[j]",
                   float(spec.Cp[i, j]), ("Cp", i, j)) for i in range(p) for j in range(n)]
@@ -587,7 +594,6 @@ def _structured_plant(spec):
     n, r = spec.n, spec.r
     su = [_exps(spec, u) for u in spec.state_units]
     iu = [_exps(spec, u) for u in spec.input_units]
-    sec = {"s": 1}
     used = {}
 
     def unit(exps):
@@ -611,14 +617,7 @@ def _structured_plant(spec):
     rows += [Var(f"x[{j + 1}]", "Real", "output", "continuous", unit(su[j]),
                  f"True state {j + 1} ({spec.state_names[j]})", float(spec.x0[j]), (("x", j),))
              for j in range(n)]
-    rows += [_par(f"A[{j + 1},{l + 1}]", unit(_combine((su[j], 1), (su[l], -1), (sec, -1))),
-                  f"Plant matrix A[{j + 1},{l + 1}]: d({spec.state_names[j]})/dt per "
-                  f"{spec.state_names[l]}", float(spec.A[j, l]), ("A", j, l))
-             for j in range(n) for l in range(n)]
-    rows += [_par(f"B[{j + 1},{k + 1}]", unit(_combine((su[j], 1), (iu[k], -1), (sec, -1))),
-                  f"Plant matrix B[{j + 1},{k + 1}]: d({spec.state_names[j]})/dt per "
-                  f"{spec.input_names[k]}", float(spec.B[j, k]), ("B", j, k))
-             for j in range(n) for k in range(r)]
+    rows += _model_rows(spec, unit, su, iu, "Plant matrix")
     rows += [_par(f"x0[{j + 1}]", unit(su[j]), f"Initial state {j + 1} ({spec.state_names[j]})",
                   float(spec.x0[j]), ("x0", j)) for j in range(n)]
     rows += _realism(spec, unit, su, iu, structured=True)
