@@ -21,8 +21,11 @@ FMU`` (your own FMUs with a compatible interface), ``--param INSTANCE.NAME=VALUE
 Every argument is checked before anything runs: a bad one gives one line
 ``<prog>: <option>: <what is allowed>`` and exit status 2. A failure during a
 run gives one line and exit status 1; the outputs computed before it are kept,
-marked with ``PARTIAL.txt``. Outputs go to the current folder or ``--out``;
-each run replaces its output folder as a whole.
+marked with ``PARTIAL.txt``, which names the reason. SIGINT (Ctrl-C) and SIGTERM end a
+command between two communication steps with one line and exit status 130 / 143,
+keeping what it computed (``PARTIAL.txt`` names the signal). Outputs go to the current
+folder or ``--out``; each run replaces its output folder as a whole, writing in place, so
+that a run killed outright leaves its folder with ``PARTIAL.txt`` saying it never ended.
 
 One module per command (:mod:`.build`, :mod:`.step` with ``demo``, :mod:`.sweep`,
 :mod:`.paper` with ``claims``, :mod:`.ssp`, :mod:`.crosscheck`, :mod:`.bench`), each adding its
@@ -34,6 +37,7 @@ import sys
 from pathlib import Path
 
 from ... import __version__
+from ..runtime import interrupts
 from ..runtime.fmu import FmuError
 from ..runtime.master import RunError
 from . import bench, build, crosscheck, paper, ssp, step, sweep
@@ -61,9 +65,15 @@ def parser(prog):
 
 
 def main(argv=None, prog=None):
-    """Run a command; returns the exit status (0 ok, 1 a failed run, 2 a bad argument)."""
+    """Run a command; returns the exit status (0 ok, 1 a failed run, 2 a bad argument,
+    130 / 143 ended by SIGINT / SIGTERM)."""
     prog = prog or (Path(sys.argv[0]).name if Path(sys.argv[0]).name == "multiscale-fmu"
                     else "python -m multiscale_fmu")
+    with interrupts.handled():
+        return _main(argv, prog)
+
+
+def _main(argv, prog):
     try:
         args = parser(prog).parse_args(argv)
         args.prog, args.fmus = prog, Path(args.fmus)
@@ -83,4 +93,11 @@ def main(argv=None, prog=None):
     except (OSError, ValueError, KeyError) as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 1
+    except interrupts.Interrupted as exc:
+        kept = "; the results computed before it are kept" if getattr(exc, "partial", None) else ""
+        print(f"{prog}: {exc}{kept}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted by SIGINT", file=sys.stderr)
+        return 130
     return status or 0

@@ -1,9 +1,9 @@
 """What a run writes and prints: ``result.csv``, ``metrics.json``, ``response.png`` and the
 table of metrics per setpoint segment and load event."""
 
-import sys
 
 from ..runtime.files import write_json, write_table
+from ..runtime.interrupts import Interrupted
 from ..runtime.master import RunError
 from ..runtime.scenario import segment_metrics, simulate, window_metrics
 
@@ -46,9 +46,11 @@ def run_into(sc, fmu_dir, out, every=1, stream=False):
     """Simulate into ``out``; on failure write the partial result, then re-raise."""
     path = out / "result.csv" if stream else None
     try:
-        result = simulate(sc, fmu_dir, progress=sys.stderr.isatty(), every=every, stream=path)
-    except RunError as exc:
-        write_run(out, exc.partial, sc, write_csv=not stream, note=" (stopped by a failure)")
+        result = simulate(sc, fmu_dir, progress=True, every=every, stream=path)
+    except (RunError, Interrupted) as exc:
+        if exc.partial is not None:
+            why = "an interruption" if isinstance(exc, Interrupted) else "a failure"
+            write_run(out, exc.partial, sc, write_csv=not stream, note=f" (stopped by {why})")
         raise
     return result, write_run(out, result, sc, write_csv=not stream)
 

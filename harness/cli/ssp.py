@@ -1,6 +1,5 @@
 """``ssp``: run an SSP 1.0 archive of FMUs with this master."""
 
-import sys
 
 from ..runtime.files import output_folder, write_table
 from ..runtime.master import ORDERS, RunError
@@ -37,7 +36,7 @@ def run(args):
         check_out(args.out)
     try:
         result = run_ssp(args.file, order=args.order, step_size=args.step, stop_time=args.stop,
-                         progress=sys.stderr.isatty())
+                         progress=True)
     except RunError as exc:
         if args.out:
             with output_folder(args.out) as out:

@@ -2,7 +2,6 @@
 
 import difflib
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -119,7 +118,7 @@ def run(args):
     print(f"sweep: {len(specs)} runs ({len(modes) if not args.preset else 4} modes) into {out}")
     started = time.monotonic()
     rows = sw.run_sweep(specs, args.fmus, out, workers=args.workers, scheduler=args.scheduler,
-                        progress=sys.stderr.isatty())
+                        progress=True)
     elapsed = time.monotonic() - started
     wanted = {s.key for s in specs}
     rows = [r for r in rows if r["key"] in wanted]

@@ -1,4 +1,5 @@
-"""Writing results: CSV columns with a header line, JSON without NaN, output folders replaced whole."""
+"""Writing results: CSV columns with a header line, strict JSON, output folders that say whether their
+run ended."""
 
 import hashlib
 import json
@@ -12,14 +13,27 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["compile_c", "write_columns", "write_table", "write_json", "json_safe", "check_output_folder",
-           "output_folder", "MARKER"]
+           "output_folder", "naming", "MARKER", "PARTIAL"]
+
+
+@contextmanager
+def naming(path):
+    """An OSError in the block names ``path`` (a full disk's "[Errno 28]" alone names nothing)."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 def write_columns(path, columns):
-    """CSV of ``{name: 1-D array}``: a header of names, then one row per sample, exact floats."""
+    """CSV of ``{name: 1-D array}``: a header of names, then one row per sample, exact floats
+    (infinities and NaN as ``inf``, ``-inf``, ``nan``)."""
     names = list(columns)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    with naming(path):
+        np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
 
 
 def write_table(path, table):
@@ -28,7 +42,8 @@ def write_table(path, table):
 
 
 def json_safe(value):
-    """The value with NaN and infinities as null and numpy scalars as Python ones."""
+    """The value with NaN and infinities as the strings "nan", "inf", "-inf" and numpy scalars
+    as Python ones."""
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -36,15 +51,18 @@ def json_safe(value):
     if isinstance(value, (bool, np.bool_)):
         return bool(value)
     if isinstance(value, (float, np.floating)):
-        return float(value) if np.isfinite(value) else None
+        return float(value) if np.isfinite(value) else repr(float(value))
     if isinstance(value, np.integer):
         return int(value)
     return value
 
 
 def write_json(path, data):
-    """JSON, indented; NaN ('never settled') is written as null, never as NaN."""
-    Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
+    """JSON, indented, strict (no NaN or Infinity tokens, which JSON does not have): a
+    non-finite number is written as the string ``"inf"``, ``"-inf"`` or ``"nan"`` (a
+    settling time that never came is ``"inf"``, a rise that never happened ``"nan"``)."""
+    with naming(path):
+        Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
 
 
 MARKER = ".multiscale-fmu-output"
@@ -69,38 +87,48 @@ def check_output_folder(path, option="--out"):
         raise ValueError(f"{option}: cannot write into {parent}")
 
 
+PARTIAL = "PARTIAL.txt"
+
+
 @contextmanager
-def output_folder(path):
-    """A fresh folder for a run's files that replaces ``path`` when the run ends.
+def output_folder(path, keep=False):
+    """The run's output folder ``path``, written in place: what it holds tells what happened.
 
-    On success ``path`` holds exactly this run's files (nothing of an earlier
-    run survives beside them); if the run fails, the files written so far and
-    ``PARTIAL.txt`` (the reason), and the exception goes on.
+    The folder (new, empty, or one this tool wrote: :func:`check_output_folder`) is emptied
+    (``keep``: its files are kept, for a run that updates a part of them), marked as this
+    tool's, and given ``PARTIAL.txt`` saying that the run has not ended. When the run ends
+    that file goes; when it fails or is interrupted the file says why and the files written
+    so far stay; when the process is killed the file stays as it was: no hidden temporary
+    folder is left anywhere.
     """
+    import datetime
+    import sys
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    umask = os.umask(0)                  # mkdtemp makes it 0700: give it the user's umask
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)
-    (tmp / MARKER).write_text("written by multiscale-fmu; replaced as a whole by its next run\n")
+    if path.is_dir() and any(path.iterdir()) and not (path / MARKER).is_file():
+        raise ValueError(f"{path} is not empty and was not written by this tool: give a new or "
+                         "empty folder")
+    if path.is_dir() and not keep:
+        for child in path.iterdir():
+            if child.is_dir() and not child.is_symlink():
+                shutil.rmtree(child)
+            else:
+                child.unlink()
+    path.mkdir(parents=True, exist_ok=True)
+    (path / MARKER).write_text("written by multiscale-fmu; replaced as a whole by its next run\n")
+    started = datetime.datetime.now().isoformat(timespec="seconds")
+    (path / PARTIAL).write_text(
+        f"This run has not ended: it started at {started} (process {os.getpid()}: "
+        f"{' '.join(sys.argv)}).\nIf that process is no longer running it was killed; the files "
+        "here are what it wrote until then.\n")
     try:
-        yield tmp
+        yield path
     except BaseException as exc:
-        (tmp / "PARTIAL.txt").write_text(f"This run stopped before it ended: {exc}\n"
-                                         "The files here are what it computed until then.\n")
-        _replace(tmp, path)
+        reason = str(exc) or type(exc).__name__
+        (path / PARTIAL).write_text(f"This run stopped before it ended: {reason}\n"
+                                    "The files here are what it computed until then.\n")
         raise
-    _replace(tmp, path)
-
-
-def _replace(tmp, path):
-    if path.is_dir():
-        if any(path.iterdir()) and not (path / MARKER).is_file():
-            raise ValueError(f"{path} is not empty and was not written by this tool: "
-                             f"the results are in {tmp}")
-        shutil.rmtree(path)
-    tmp.rename(path)
+    (path / PARTIAL).unlink()
 
 
 def compile_c(source, stem, flags, compiler=None):

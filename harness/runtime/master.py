@@ -24,14 +24,15 @@ outputs read at ``t_k`` (after step k-1, or after initialization for k = 0);
 """
 
 import ctypes
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import interrupts
 from .fastloop import loop, ports_of
 from .fmu import FmuError
+from .progress import Progress
 from .signals import Source
 
 __all__ = ["Connection", "RunError", "Result", "Algorithm", "Recorder", "run", "ORDERS"]
@@ -166,10 +167,13 @@ class Algorithm:
                 p.fmu.get_boolean_at(p.bout_vrs, ctypes.addressof(p.bout_flat) + 4 * row * p.n_bout,
                                      p.n_bout)
 
-    def steps(self, k_from, k_to, recorder=None, progress=False):
-        """Communication steps ``k_from .. k_to - 1``; raises FmuError at a failed call.
+    def steps(self, k_from, k_to, recorder=None, progress=None):
+        """Communication steps ``k_from .. k_to - 1``; raises FmuError at a failed call, and
+        :class:`~.interrupts.Interrupted` between two chunks if a signal is pending.
 
-        The steps run in chunks of at most ``rows - 1`` (the ring's rows);
+        ``progress``: a callable given ``(done, total)`` after each chunk (a
+        :class:`~.progress.Progress`). The steps run in chunks of at most ``rows - 1`` (the
+        ring's rows) and :data:`~.interrupts.CHUNK`;
         after each, ``recorder.keep_range(a, b)`` is given its completed steps
         (also those before a failed call). The loop is the compiled one of
         :mod:`.fastloop` where a C compiler exists and every FMU's wrapper takes it
@@ -180,8 +184,7 @@ class Algorithm:
         if fast is not None:
             ports, self._keep = ports_of(self)
         which, status = ctypes.c_int(0), ctypes.c_int(0)
-        chunk = min(self.chunk, 2048) if progress else self.chunk
-        shown = [-1]
+        chunk = min(self.chunk, interrupts.CHUNK)      # a pending signal is seen between chunks
         k = k_from
         while k < k_to:
             end = min(k + chunk, k_to)
@@ -203,9 +206,8 @@ class Algorithm:
                 fmu.check(function, code)
             k = end
             if progress:
-                _progress(k, k_to, shown)
-        if progress:
-            sys.stderr.write("\n")
+                progress(k, k_to)
+            interrupts.check()
 
     def _python_steps(self, k_from, k_to, k_base):
         """The loop of fastloop.c in Python: None, or (step, fmu, function, status) of a failure."""
@@ -358,14 +360,6 @@ class Recorder:
         return table
 
 
-def _progress(k, n, shown):
-    pct = (100 * k) // n
-    if pct != shown[0]:
-        shown[0] = pct
-        sys.stderr.write(f"\r  co-simulation [{'#' * (pct // 4):<25}] {pct:3d}% ")
-        sys.stderr.flush()
-
-
 #: Rows of the ring buffers of a run that does not keep every row in them.
 RING = 4097
 
@@ -400,28 +394,36 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     alg = Algorithm(fmus, connections, signals, h, n_steps, order, t0,
                     rows=n_steps + 1 if direct else min(RING, n_steps + 1))
     recorder = Recorder(alg, n_steps, every, stream, observers, preview)
+    bar = Progress("co-simulation", n_steps, "steps") if progress else None
     k = 0
-    try:
-        start_values = start_values or {}
-        for f in fmus:
-            f.initialize(t0, start_values.get(f.name))
-        alg.read_outputs(0)
-        wall0 = time.perf_counter()
-        alg.steps(0, n_steps, recorder, progress)
-        step_wall = time.perf_counter() - wall0
-    except FmuError as exc:
-        if progress:
-            sys.stderr.write("\n")
-        k = recorder.last + 1
-        recorder.close()
-        partial = _result(recorder.table(k) if direct else recorder.table(), order, h, fmus, every)
-        raise RunError(f"at t = {t0 + k * h:.6g} s (step {k}): {exc}", partial) from None
-    finally:
-        for f in fmus:
-            f.close()
+    with interrupts.deferred():
+        try:
+            start_values = start_values or {}
+            for f in fmus:
+                f.initialize(t0, start_values.get(f.name))
+            alg.read_outputs(0)
+            interrupts.check()
+            wall0 = time.perf_counter()
+            alg.steps(0, n_steps, recorder, bar)
+            step_wall = time.perf_counter() - wall0
+        except (FmuError, interrupts.Interrupted) as exc:
+            k = recorder.last + 1
+            recorder.close()
+            partial = _result(recorder.table(k) if direct else recorder.table(), order, h, fmus,
+                              every)
+            where = f" at t = {t0 + k * h:.6g} s (step {k} of {n_steps})"
+            if interrupts.pending() is not None:     # a second signal, inside an FMU
+                raise interrupts.Interrupted(interrupts.pending(), where, partial) from None
+            raise RunError(f"at t = {t0 + k * h:.6g} s (step {k}): {exc}", partial) from None
+        finally:
+            if bar is not None:
+                bar.close()
+            for f in fmus:
+                f.close()
     recorder.close()
     result = _result(recorder.table(n_steps) if direct else recorder.table(), order, h, fmus, every)
     result.step_wall_s = step_wall
+    interrupts.check(" after the run's last step", result)   # a signal while the FMUs closed
     return result
 
 

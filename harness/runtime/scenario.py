@@ -23,7 +23,8 @@ from ...control.law import MODE_TABLE
 from . import signals as sig
 from .fmu import Fmu, model_description
 from .loop import loop_signals
-from .master import run
+from .interrupts import Interrupted
+from .master import RunError, run
 from .metrics import load_metrics, step_metrics
 
 __all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_metrics",
@@ -189,10 +190,17 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
                                                 ("plant", _inputs_outputs(plant, loop, signals, "plant")))
                  for v in vs]
         observers.append(StreamingMetrics(sc, loop, names, n, _Cp(loop, sc)))
-    result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
-                 start_values={"plant": start_plant}, progress=progress, every=every, stream=stream,
-                 observers=observers, preview=PREVIEW if stream is not None else 0)
+    try:
+        result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
+                     start_values={"plant": start_plant}, progress=progress, every=every,
+                     stream=stream, observers=observers, preview=PREVIEW if stream is not None else 0)
+    except (RunError, Interrupted) as exc:     # the rows before it, with the loop's columns too
+        if exc.partial is not None:
+            exc.partial = _with_loop_columns(exc.partial, loop, sc)
+            exc.partial.scenario = sc
+        raise
     result = _with_loop_columns(result, loop, sc)
+    result.scenario = sc
     if observers:
         result.metrics = observers[0]
     return result
@@ -265,7 +273,8 @@ def _load_windows(sc, result):
     for at, value in sorted(sc.loads):
         nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
         w = (t >= at - 1e-12) & (t < nxt - 1e-12)
-        yield at, value, load_metrics(t[w], y[w], r[w][0], at)
+        if np.count_nonzero(w) > 1:         # a partial record may end before the load
+            yield at, value, load_metrics(t[w], y[w], r[w][0], at)
 
 
 def segment_metrics(sc, result):

@@ -28,14 +28,20 @@ import csv
 import hashlib
 import itertools
 import json
+import logging
 import math
 import os
-import sys
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ..runtime.interrupts import Interrupted
+from ..runtime.progress import Progress
 
 __all__ = ["RunSpec", "grid_runs", "monte_carlo_runs", "run_one", "run_batch", "run_sweep", "robustness_runs",
            "METRICS", "read_runs"]
@@ -225,17 +231,6 @@ def columns_of(specs, loads):
     return ["key", "mode"] + varied + list(METRICS) + load_cols + ["status", "wall_s"]
 
 
-def _progress(done, total, failed, started, stream=sys.stderr):
-    elapsed = time.perf_counter() - started
-    eta = elapsed / done * (total - done) if done else float("nan")
-    bar = "#" * int(25 * done / max(total, 1))
-    text = f"\r  sweep [{bar:<25}] {done}/{total} runs, {failed} failed"
-    if math.isfinite(eta):
-        text += f", {int(eta // 60)}m{int(eta % 60):02d}s left"
-    stream.write(text + " ")
-    stream.flush()
-
-
 def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
     """Run the specs on Dask into ``out/runs.csv`` (skipping those already there); return all rows.
 
@@ -258,8 +253,12 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
             if scheduler:
                 client = Client(scheduler)
             else:
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+                # the workers ignore SIGINT (a Ctrl-C reaches the whole process group: this
+                # process ends the sweep and closes them) and log errors only
+                with _sigint_ignored():
+                    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                           threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR)
                 client = Client(cluster)
             try:
                 # a window of tasks in flight, topped up as they finish: the scheduler never
@@ -268,19 +267,26 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
                 pending = iter(batches(todo, n_workers))
                 running = as_completed([client.submit(run_batch, batch, fmu_dir, pure=False)
                                         for batch in itertools.islice(pending, 4 * n_workers)])
-                started, count, failed = time.perf_counter(), 0, 0
-                for future in running:
-                    for row in future.result():
-                        writer.write(row)
-                        count += 1
-                        failed += row["status"].startswith("failed")
-                    batch = next(pending, None)
-                    if batch is not None:
-                        running.add(client.submit(run_batch, batch, fmu_dir, pure=False))
-                    if progress:
-                        _progress(count, len(todo), failed, started)
-                if progress:
-                    sys.stderr.write("\n")
+                count, failed = 0, 0
+                bar = Progress("sweep", len(todo), "runs",
+                               extra=lambda: f", {failed} failed") if progress else None
+                try:
+                    for future in running:
+                        for row in future.result():
+                            writer.write(row)
+                            count += 1
+                            failed += row["status"].startswith("failed")
+                        batch = next(pending, None)
+                        if batch is not None:
+                            running.add(client.submit(run_batch, batch, fmu_dir, pure=False))
+                        if bar is not None:
+                            bar(count)
+                except Interrupted as exc:
+                    raise Interrupted(exc.signum, f" after {count} of {len(todo)} runs (written to "
+                                      f"{path}: a rerun into {out} resumes)", partial=count) from None
+                finally:
+                    if bar is not None:
+                        bar.close()
             finally:
                 client.close()
     finally:
@@ -288,6 +294,19 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
         if cluster is not None:
             cluster.close()
     return read_runs(path)
+
+
+@contextmanager
+def _sigint_ignored():
+    """SIGINT ignored in the block (processes started in it inherit that), then as before."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def percentiles(rows, metric, mode):

@@ -1,0 +1,86 @@
+"""Interruptions: SIGINT (Ctrl-C) and SIGTERM end a command cleanly, never inside an FMU call.
+
+:func:`handled` installs the handlers for the length of a command. Outside an FMU a signal
+raises :class:`Interrupted` at once. While FMUs are stepped (:func:`deferred`, the master's
+loop) it is only noted: a Python-flavour FMU runs Python code, where an exception raised by a
+signal handler would surface as the FMU's own failure. The master asks :func:`check` between
+two chunks of communication steps (at most :data:`CHUNK` steps), so the run ends at a
+communication point with every step before it recorded. A second signal raises at once.
+"""
+
+import signal
+import threading
+from contextlib import contextmanager
+
+__all__ = ["Interrupted", "handled", "deferred", "check", "pending", "CHUNK", "name"]
+
+#: Most communication steps between two looks at a pending signal.
+CHUNK = 2048
+
+_state = {"deferred": 0, "pending": None}
+
+
+def name(signum):
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+class Interrupted(Exception):
+    """A command ended by a signal; ``partial``: the rows recorded before it (or None)."""
+
+    def __init__(self, signum, where="", partial=None):
+        self.signum, self.partial = signum, partial
+        super().__init__(f"interrupted by {name(signum)}{where}")
+
+    @property
+    def exit_status(self):
+        """128 + the signal's number, as a shell reports a command a signal ended."""
+        return 128 + int(self.signum)
+
+
+def _handler(signum, frame):
+    if _state["deferred"] and _state["pending"] is None:
+        _state["pending"] = signum
+        return
+    raise Interrupted(signum)
+
+
+@contextmanager
+def handled():
+    """SIGINT and SIGTERM raise :class:`Interrupted` (or are deferred, see the module) in the
+    block; the previous handlers come back after it. Only the main thread can install them;
+    elsewhere the block runs with the handlers it has."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    _state["pending"] = None
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _state["pending"] = None
+
+
+@contextmanager
+def deferred():
+    """In the block a first signal is noted (:func:`pending`), not raised."""
+    _state["deferred"] += 1
+    try:
+        yield
+    finally:
+        _state["deferred"] -= 1
+
+
+def pending():
+    """The number of a signal noted in a :func:`deferred` block, or None."""
+    return _state["pending"]
+
+
+def check(where="", partial=None):
+    """Raise :class:`Interrupted` if a signal is pending."""
+    if _state["pending"] is not None:
+        raise Interrupted(_state["pending"], where, partial)
