@@ -32,10 +32,18 @@ def key_of(name):
     return SCALAR_KEYS.get(name, name.split("[")[0])
 
 
+#: The stopped start positions (the paper's plant and MaglevX: the stop on x1, at +-2.5 mm by
+#: default) of the rule across parameters, |P x0| <= travel (rules.py's "within").
+STOPPED, TRAVEL = {"x0_pos", "x0[1]"}, 2.5e-3
+
+
 def edge_values(rule, diagonal=True):
     """The values where a rule's verdict changes, and the special ones."""
     if rule is None:
         return SPECIAL
+    if rule.kind == "within":
+        return SPECIAL + (TRAVEL, math.nextafter(TRAVEL, math.inf), -TRAVEL,
+                          math.nextafter(-TRAVEL, -math.inf))
     if rule.kind == "choice":
         lo, hi = min(rule.choices), max(rule.choices)
         return (lo - 1, lo, hi, hi + 1)
@@ -56,6 +64,8 @@ def rule_verdict(rule, name, value, diagonal=True):
             return False
     if rule is None:
         return True
+    if rule.kind == "within":                  # the other parameters at their start values
+        return name not in STOPPED or abs(value) <= TRAVEL
     if rule.kind == "weight" and not diagonal:
         return abs(value) <= rule.high
     return rule.accepts(value)

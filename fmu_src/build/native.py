@@ -81,7 +81,8 @@ def _rules(iface):
     """The rows of model.h's RULES: interface/rules.py's table for this kind of FMU."""
     from ..interface.rules import rules_of
 
-    kinds = {"choice": "RULE_CHOICE", "range": "RULE_RANGE", "weight": "RULE_WEIGHT"}
+    kinds = {"choice": "RULE_CHOICE", "range": "RULE_RANGE", "weight": "RULE_WEIGHT",
+             "within": "RULE_WITHIN"}
     rows = []
     for rule in rules_of(iface.kind):
         if rule.key not in iface.base:
@@ -95,6 +96,12 @@ def _rules(iface):
                     f"{int(rule.open_low)}, {int(rule.open_high)}, {int(rule.infinite)}, "
                     f"{_cstr(rule.text)}}},")
     return rows
+
+
+def _stops(iface):
+    """The number of stop rows (the plant's ``travel``; the controller's: its tracked outputs)."""
+    travel = iface.base.get("travel")
+    return int(np.size(travel)) if travel is not None else iface.spec.p
 
 
 def model_header(iface, guid):
@@ -112,6 +119,7 @@ def model_header(iface, guid):
              f'#define MODEL_GUID "{guid}"', f'#define MODEL_IDENTIFIER "{iface.model_identifier}Native"',
              f"#define MODEL_{kind.upper()} 1", f"#define STRUCTURED {int(iface.structured)}",
              f"#define NX {spec.n}", f"#define NU {spec.r}", f"#define NP {spec.p}",
+             f"#define NSTOP {_stops(iface)}",
              '#include "constants.h"']
     slots, rows = {"R": 0, "I": 0}, []
     for var in iface.variables:

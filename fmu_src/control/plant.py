@@ -11,8 +11,6 @@ and an electromagnetic force law whose linearization is exactly ``(A, B)``.
 """
 
 import math
-from operator import mul
-
 import numpy as np
 from scipy.linalg import expm
 
@@ -20,7 +18,7 @@ from .errors import DesignError, DimensionError
 from .kernel import exceeds, matvec
 
 __all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
-           "em_force", "RK4_STEP"]
+           "em_force", "RK4_STEP", "contact"]
 
 #: force_model 1 is integrated by classical RK4 in ``m = ceil(h rho(A) / RK4_STEP)`` equal
 #: substeps of a communication step h (rho: spectral radius of A).
@@ -56,30 +54,50 @@ def em_force(g, u, gap, F_bias):
     return u + (u + F_bias * e) * e * (a + 2.0 * e - e * e * e) / (q * q)
 
 
-def _rk4_source(f_rows, g_rows, gap, bias):
+def _rk4_source(f_rows, g_rows, gap, bias, stops=False):
     """Source of ``rk4(x, u, d, dt, m)``: m classical RK4 substeps of ``x' = [A B] [x; F]``
     with ``F_k = em_force(g_k, u_k, gap_k, bias_k) + d_k``, ``g = G x``, written out for these
     matrices (``f_rows``: [A B], ``g_rows``: G, lists of floats), with the arithmetic of
     :func:`em_force` and of the loops ``k1 .. k4``: per stage the gaps, their check, the
-    forces, then each derivative as the left-to-right sum of its row."""
+    forces, then each derivative as the left-to-right sum of its row. It returns the state and
+    whether the last substep ended at a stop. A gap that is not open raises ``closed(k,
+    g/gap, point)`` (:func:`_closed`: the gap closed, or the point is not finite).
+
+    With ``stops``, the travel stops act inside the step: every stage point and every
+    substep's end at or beyond a stop is put on the contact (``stop(z)``, the plant's
+    :meth:`PlantStepper._stop` of a list, which first refuses a state that is not finite),
+    so the stage meets a stop before its gap can close: with the travel inside the gap the
+    gaps of the stopped outputs stay open.
+    """
     n, r = len(f_rows), len(g_rows)
     xs, ss = [f"x{j}" for j in range(n)], [f"s{j}" for j in range(n)]
     lines = ["def rk4(x, u, d, dt, m):", f"    {', '.join(xs)}, = x",
              f"    {', '.join(f'u{k}' for k in range(r))}, = u",
-             f"    {', '.join(f'd{k}' for k in range(r))}, = d"]
+             f"    {', '.join(f'd{k}' for k in range(r))}, = d",
+             "    hit = False"]
     for k in range(r):
         lines.append(f"    a{k} = u{k} / {bias[k]!r}")
     lines.append("    for _ in range(m):")
+
+    def contact(zs, flag):
+        if not stops:
+            return []
+        tup = ", ".join(zs) + ","
+        out = [f"        if exceeds(({tup})):", f"            {tup} = stop([{tup}])"]
+        if flag:
+            out += ["            hit = True", "        else:", "            hit = False"]
+        return out
 
     def stage(i, at):
         out = []
         for j in range(n):
             out.append(f"        {ss[j]} = {at[j]}")
+        out += contact(ss, False)
         for k in range(r):
             g = " + ".join(f"{c!r} * {z}" for c, z in zip(g_rows[k], ss))
             out += [f"        g{k} = {g}",
                     f"        if not abs(g{k}) < {gap[k]!r}:",
-                    f"            raise GapClosed({k}, g{k} / {gap[k]!r})",
+                    f"            closed({k}, g{k} / {gap[k]!r}, ({', '.join(ss)},))",
                     f"        e{k} = g{k} / {gap[k]!r}",
                     f"        q{k} = 1.0 - e{k} * e{k}",
                     f"        F{k} = u{k} + (u{k} + {bias[k]!r} * e{k}) * e{k} * (a{k} + 2.0 * e{k} - e{k} * e{k} * e{k})"
@@ -95,8 +113,18 @@ def _rk4_source(f_rows, g_rows, gap, bias):
     lines += stage(4, [f"x{j} + dt * k3_{j}" for j in range(n)])
     for j in range(n):
         lines.append(f"        x{j} = x{j} + dt / 6.0 * (k1_{j} + 2.0 * k2_{j} + 2.0 * k3_{j} + k4_{j})")
-    lines.append(f"    return [{', '.join(xs)}]")
+    lines += contact(xs, True)
+    lines.append(f"    return [{', '.join(xs)}], hit")
     return "\n".join(lines) + "\n"
+
+
+def _closed(index, ratio, point):
+    """Raise :class:`GapClosed` for actuator ``index``, or :class:`NonFiniteState` if the stage
+    point ``point`` is not finite (an overflow is no closed gap, though its gap is NaN)."""
+    for j, v in enumerate(point):
+        if not math.isfinite(v):
+            raise NonFiniteState(j, v)
+    raise GapClosed(index, ratio)
 
 
 class NonFiniteState(ArithmeticError):
@@ -191,6 +219,121 @@ def zoh(A, B, h):
     return E[:n, :n], E[:n, n:]
 
 
+# -- the travel stops: putting a state on the contact -------------------------------------
+
+def _dot(row, x):
+    """``row . x`` as the plain left-to-right sum over the nonzero coefficients (the native
+    flavour's loop; independent of Python's ``sum``)."""
+    acc = 0.0
+    for c, v in zip(row, x):
+        if c != 0.0:
+            acc += c * v
+    return acc
+
+
+def _dot_all(a, b):
+    """``a . b`` summed left to right over every term (plant.c's loops)."""
+    acc = 0.0
+    for u, v in zip(a, b):
+        acc += float(u) * float(v)
+    return acc
+
+
+def _solve(M, b):
+    """``M z = b`` for a small square ``M`` (lists of floats) by Gaussian elimination with
+    partial pivoting, or None if a pivot is at most ``k eps max|M|`` (k the order): the
+    native ``solve`` of plant.c, operation for operation."""
+    k = len(M)
+    a = [list(row) for row in M]
+    z = list(b)
+    big = max(abs(v) for row in a for v in row)
+    tol = k * 2.220446049250313e-16 * big
+    for c in range(k):
+        p = c
+        for i in range(c + 1, k):
+            if abs(a[i][c]) > abs(a[p][c]):
+                p = i
+        if not abs(a[p][c]) > tol:
+            return None
+        a[c], a[p] = a[p], a[c]
+        z[c], z[p] = z[p], z[c]
+        for i in range(c + 1, k):
+            f = a[i][c] / a[c][c]
+            if f != 0.0:
+                for j in range(c + 1, k):
+                    a[i][j] -= f * a[c][j]
+                z[i] -= f * z[c]
+    for i in range(k - 1, -1, -1):
+        acc = z[i]
+        for j in range(i + 1, k):
+            acc -= a[i][j] * z[j]
+        z[i] = acc / a[i][i]
+    return z
+
+
+def _meet(rows, targets, x, free):
+    """The state ``x`` (a list, not changed) with ``row . x' = target`` for each row, changing
+    only the columns of ``free`` (a set) where a row is nonzero, by the least change of those
+    (their minimum-norm correction; when there are as many of them as rows, the unique
+    solution, computed from the targets alone); None if the rows cannot all be met there."""
+    cols = [j for j in range(len(x)) if j in free and any(row[j] != 0.0 for row in rows)]
+    if len(cols) < len(rows):
+        return None
+    # what the fixed columns contribute is moved to the right-hand side
+    b = [t - _dot([0.0 if j in cols else c for j, c in enumerate(row)], x)
+         for row, t in zip(rows, targets)]
+    A = [[row[j] for j in cols] for row in rows]
+    if len(cols) == len(rows):
+        z = _solve(A, b)
+    else:
+        z0 = [x[j] for j in cols]
+        y = _solve([[_dot(a, c) for c in A] for a in A], [bi - _dot(a, z0) for a, bi in zip(A, b)])
+        z = None if y is None else [z0[j] + _dot([a[j] for a in A], y) for j in range(len(cols))]
+    if z is None:
+        return None
+    out = list(x)
+    for j, v in zip(cols, z):
+        out[j] = v
+    return out
+
+
+def contact(x, active):
+    """Put the state ``x`` (a list, changed in place) on the contact with the stops
+    ``active``, tuples ``(P_i, (P A)_i, target)`` of the stopped outputs at or beyond their
+    travel, ``target = +-travel`` on the side they are: an inelastic contact, each stopped
+    output ``P_i x`` at its target and its rate ``(P A)_i x`` zero.
+
+    In two stages, so that a huge state cannot lose the position to cancellation:
+
+    1. the positions: only the columns where the rows ``P_i`` are nonzero change, by the least
+       change that meets them. A row that is a unit vector (``P_i = +-e_j``, the default and
+       the shipped specs' rows) has one such column, and ``x_j = +-target`` is *set* from the
+       target: the stopped output is exactly on the stop whatever the state was. A general
+       row is met by the minimum-norm correction of its columns ``z' = z + A' (A A')^-1 (b -
+       A z)``, whose rounding leaves ``|P_i x' - target|`` of the order of ``eps |P_i| |x|``;
+    2. the rates: the columns the positions did not fix, where the rows ``(P A)_i`` are
+       nonzero, by the least change of those (for the maglev: ``x_2 = 5.69 travel``, set).
+
+    A row that cannot be met together with the earlier ones (linearly dependent, or no
+    column left) is left out: for the positions in the order of the stops, then the rates.
+    The least change is over the columns each stage changes (the columns of the positions
+    stay as set), which for unit rows is the least change of x meeting all the rows.
+    """
+    def greedy(rows, targets, state, free):
+        kept, best = [], None
+        for row, t in zip(rows, targets):
+            trial = _meet([r for r, _ in kept] + [row], [t for _, t in kept] + [t], state, free)
+            if trial is not None:
+                kept.append((row, t))
+                best = trial
+        return best if best is not None else list(state)
+
+    everything = set(range(len(x)))
+    placed = greedy([p for p, _, _ in active], [t for _, _, t in active], x, everything)
+    fixed = {j for p, _, _ in active for j, c in enumerate(p) if c != 0.0}
+    x[:] = greedy([r for _, r, _ in active], [0.0] * len(active), placed, everything - fixed)
+
+
 class PlantStepper:
     """Sampled plant: ``x[k+1] = Ad(h) x[k] + Bd(h) (sat(u) + d)`` for any step ``h``.
 
@@ -207,12 +350,13 @@ class PlantStepper:
     u_max : array_like, shape (r,), optional
         Actuator limits: the force applied is ``u`` clipped to ``+-u_max`` (default: no limit).
     travel, P : array_like, shapes (m,) and (m, n), optional
-        Hard stops at ``|P[i] x| = travel[i]`` (default: none). After a step that ends beyond a
-        stop, the state is projected onto the contact: the stopped outputs at the stop and
-        their rates ``P[i] A x`` zero (an inelastic contact), by the smallest change of x.
-        While the force pushes into the stop the next free step ends beyond it again and the
-        stage stays; it leaves when the force pulls it away. The contact is resolved at the
-        end of each communication step.
+        Hard stops at ``|P[i] x| = travel[i]`` (default: none). After a step that ends at or
+        beyond a stop, the state is put on the contact (:func:`contact`): the stopped outputs
+        at the stop and their rates ``P[i] A x`` zero (an inelastic contact), a unit row's
+        state set to the stop whatever the force. While the force pushes into the stop the
+        next free step ends beyond it again and the stage stays; it leaves when the force
+        pulls it away. The contact is resolved at the end of each communication step
+        (force_model 1: at every RK4 stage point and substep's end).
     res : array_like, shape (n,), optional
         Sensor resolution: ``y[j]`` rounded to a multiple of ``res[j]`` (``floor(v/q + 1/2)``;
         0: off).
@@ -247,7 +391,8 @@ class PlantStepper:
         # the check of every step, compiled: is any stopped output at or beyond its stop?
         self._exceeds = exceeds([row for _, _, row in self._stops],
                               [t for _, t, _ in self._stops]) if self._stops else None
-        self._rate = (P @ self.A) if len(travel) else P          # d/dt P x = P A x (+ P B f)
+        # d/dt P x = P A x (+ P B f): the rows of the rates, summed as the native loop sums them
+        self._rate = [tuple(_dot_all(P[i], self.A[:, j]) for j in range(n)) for i in range(len(travel))]
         self.res = [0.0] * n if res is None else [float(v) for v in res]
         self.quantized = any(q > 0 for q in self.res)
         self.delay = int(delay)
@@ -256,19 +401,21 @@ class PlantStepper:
             self._gap, self._bias = [float(v) for v in gap], [float(v) for v in F_bias]
             rho = float(np.max(np.abs(np.linalg.eigvals(self.A)))) if n else 0.0
             self._rho = rho
-            scope = {"GapClosed": GapClosed}
+            scope = {"closed": _closed, "exceeds": self._exceeds, "stop": self._stop_list}
             f_rows = np.hstack([self.A, self.B]).tolist()                 # x' = [A B] [x; F]
             g_rows = np.asarray(G, dtype=float).tolist()                  # the gaps G x
-            exec(compile(_rk4_source(f_rows, g_rows, self._gap, self._bias),  # noqa: S102
+            exec(compile(_rk4_source(f_rows, g_rows, self._gap, self._bias,  # noqa: S102
+                                     stops=self._exceeds is not None),
                          "<rk4>", "exec"), scope)                       # (numbers only)
             self._rk4_compiled = scope["rk4"]
         self.reset()
 
     def reset(self):
-        """Return to the initial state ``x0``, with a delay line of ``x0`` and no contact."""
+        """Return to the initial state ``x0``, with a delay line of ``x0``; at a stop if ``x0``
+        is on one (the parameter rules refuse an ``x0`` beyond one)."""
         self.x = [float(v) for v in self.x0]
         self.history = [list(self.x) for _ in range(self.delay)]
-        self.at_stop = False
+        self.at_stop = bool(self._exceeds is not None and self._exceeds(self.x))
 
     def rows(self, h):
         """``[Ad(h) | Bd(h)]`` compiled by :func:`~.kernel.matvec`, made once per ``h``.
@@ -329,7 +476,7 @@ class PlantStepper:
             # the coil currents i0 (1 +- u / F_bias) cannot reverse: |u| <= F_bias (beyond it
             # the pair's force is no longer monotonic in the command)
             u = [min(max(v, -b), b) for v, b in zip(u, self._bias)]
-            x = self._rk4(u, [0.0] * self.r if d is None else list(d), h)
+            x, hit = self._rk4(u, [0.0] * self.r if d is None else list(d), h)
         else:
             f = list(u) if d is None else [a + b for a, b in zip(u, d)]
             if h != self._h:
@@ -338,7 +485,10 @@ class PlantStepper:
         if not all(map(math.isfinite, x)):
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
-        at_stop = self._exceeds is not None and self._exceeds(x) and self._stop(x)
+        if self.force_model:
+            at_stop = hit                   # the stops acted inside the step, substep by substep
+        else:
+            at_stop = self._exceeds is not None and self._exceeds(x) and self._stop(x)
         if self.delay:
             self.history = self.history[1:] + [self.x]
         self.x, self.at_stop = x, at_stop
@@ -362,21 +512,24 @@ class PlantStepper:
         return self._rk4_compiled(self.x, u, d, h / m, m)
 
     def _stop(self, x):
-        """Project ``x`` (in place) onto the stops it is beyond; True if it was beyond one."""
-        rows, target = [], []
+        """Put ``x`` (in place) on the stops it is at or beyond (:func:`contact`); True if it
+        was at or beyond one."""
+        active = []
         for i, travel, row in self._stops:
-            pos = sum(map(mul, row, x))
+            pos = _dot(row, x)
             if abs(pos) >= travel:
-                rows += [row, self._rate[i]]
-                target += [math.copysign(travel, pos), 0.0]
-        if not rows:
+                active.append((row, self._rate[i], math.copysign(travel, pos)))
+        if not active:
             return False
-        M, xv = np.array(rows), np.asarray(x)
-        e = np.array(target) - M @ xv
-        try:
-            dx = M.T @ np.linalg.solve(M @ M.T, e)          # the smallest change of x
-        except np.linalg.LinAlgError:
-            keep = slice(0, None, 2)                         # the positions alone
-            dx = M[keep].T @ np.linalg.solve(M[keep] @ M[keep].T, e[keep])
-        x[:] = (xv + dx).tolist()
+        contact(x, active)
         return True
+
+    def _stop_list(self, z):
+        """:meth:`_stop` of a stage point of the RK4 step (force_model 1): ``z`` put on the
+        contact and returned; a point that is not finite raises :class:`NonFiniteState`
+        (an overflow must not be put on a stop as if it were a state)."""
+        for j, v in enumerate(z):
+            if not math.isfinite(v):
+                raise NonFiniteState(j, v)
+        self._stop(z)
+        return z

@@ -17,7 +17,10 @@ Both flavours check in the same order, with the same messages
    rule allows +INF, a limit: "must be a number > 0 or INF (no limit)");
 3. the ranges of the Real keys, in table order, entry by entry (by the variable that sets it);
 4. the LQ weights: each diagonal entry in its range, each off-diagonal one within the bound,
-   each matrix exactly symmetric.
+   each matrix exactly symmetric;
+5. the rules across parameters (``kind`` ``"within"``): the plant's initial state within its
+   travel stops, ``|P[i,:] x0| <= travel[i]`` for every stop (a start exactly on a stop is
+   allowed: the stage starts at the stop, ``at_stop`` true).
 
 The design's own checks (stabilizable, detectable, a stable closed loop with a margin) follow;
 they are the mathematics (:mod:`multiscale_fmu.control.design` and ``native/design.c``).
@@ -55,9 +58,11 @@ class Rule:
 
     ``kind``: ``"choice"`` (an Integer: one of ``choices``), ``"range"`` (each entry in
     ``[low, high]``, an end excluded where ``open_low`` / ``open_high``; with ``infinite``
-    +INF is allowed too: no limit) or ``"weight"`` (an LQ weight matrix: diagonal entries in
-    the range, off-diagonal ones within ``+-high``, exactly symmetric). ``text``: the refusal,
-    ``"<variable>: <text>, got <value>"``.
+    +INF is allowed too: no limit), ``"weight"`` (an LQ weight matrix: diagonal entries in
+    the range, off-diagonal ones within ``+-high``, exactly symmetric) or ``"within"`` (the
+    plant's ``x0`` within its stops: ``|P[i,:] x0| <= travel[i]``). ``text``: the refusal,
+    ``"<variable>: <text>, got <value>"`` (``"within"``: ``"<variables>: <text> (|<stopped
+    output>| <= <travel variable> = <travel>), got <its value>"``).
     """
 
     key: str
@@ -86,6 +91,8 @@ class Rule:
     def domain(self, diagonal=True):
         """The values it takes, in interval notation (``[1e-09, 1000]``, ``(0, INF]``, ``0..1000``);
         an off-diagonal weight entry: ``[-high, high]``."""
+        if self.kind == "within":
+            return "finite, within the stops: |P[i,:] x0| <= travel[i]"
         if self.kind == "choice":
             values = sorted(self.choices)
             if values == list(range(values[0], values[-1] + 1)) and len(values) > 4:
@@ -151,6 +158,7 @@ PLANT_RULES = (
     Rule("res", "range", "the sensor resolution must be >= 0 (0: off)", low=0.0),
     Rule("gap", "range", "the air gap must be > 0", low=0.0, open_low=True),
     Rule("F_bias", "range", "the bias force must be > 0", low=0.0, open_low=True),
+    Rule("x0", "within", "the initial state must lie within the travel stops"),
 )
 
 #: Keys whose Real parameters may be +infinity (no limit); every other Real parameter is finite.
@@ -232,3 +240,27 @@ def check(iface, values, problem):
     for rule in rules:                                     # 4. the LQ weights
         if rule.kind == "weight" and rule.key in problem:
             _weight(iface, rule, problem[rule.key])
+    for rule in rules:                                     # 5. across parameters
+        if rule.kind == "within" and rule.key in problem:
+            _within(iface, rule, problem)
+
+
+def _within(iface, rule, problem):
+    """The plant's initial state within its stops (native/rules.c's within(), the same sums:
+    left to right over the nonzero entries of the row)."""
+    x0, P, travel = problem["x0"], problem["P"], problem["travel"]
+    for i, t in enumerate(travel):
+        row = [float(c) for c in P[i]]
+        pos = 0.0
+        for c, v in zip(row, x0):
+            if c != 0.0:
+                pos += c * float(v)
+        if abs(pos) <= t:
+            continue
+        support = [j for j, c in enumerate(row) if c != 0.0]
+        names = [iface.element_name("x0", j) or f"x0[{j + 1}]" for j in support]
+        unit = len(support) == 1 and abs(row[support[0]]) == 1.0
+        output = names[0] if unit else f"P[{i + 1},:] x0"
+        limit = iface.element_name("travel", i) or f"travel[{i + 1}]"
+        raise RuleError(f"{', '.join(names)}: {rule.text} (|{output}| <= {limit} = {num(float(t))}), "
+                        f"got {num(pos)}")

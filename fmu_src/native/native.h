@@ -41,8 +41,9 @@ typedef struct {
 /* A parameter rule (interface/rules.py's Rule, generated into model.h's RULES): a choice of
  * an Integer (low..high), a range of each entry of a Real key (an end open where open_*;
  * +INF allowed where infinite), or an LQ weight matrix (diagonal in the range, off-diagonal
- * within +-high, exactly symmetric). The refusal: "<variable>: <text>, got <value>". */
-enum { RULE_CHOICE, RULE_RANGE, RULE_WEIGHT };
+ * within +-high, exactly symmetric), or the plant's x0 within its stops (RULE_WITHIN:
+ * |P[i,:] x0| <= travel[i]). The refusal: "<variable>: <text>, got <value>". */
+enum { RULE_CHOICE, RULE_RANGE, RULE_WEIGHT, RULE_WITHIN };
 
 typedef struct {
     const Source *src;

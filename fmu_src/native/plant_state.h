@@ -9,7 +9,7 @@ typedef struct {
     int have_zoh;
     /* beyond the linear model (plant.py's PlantStepper), read when initialization ends */
     double u_max[NU];                  /* actuator limits (INFINITY: none) */
-    double travel[NP], P[NP * NX], rate[NP * NX];   /* stops at |P x| = travel; rate = P A */
+    double travel[NSTOP], P[NSTOP * NX], rate[NSTOP * NX];   /* stops at |P x| = travel; rate = P A */
     double res[NX];                    /* sensor resolution (0: off) */
     int delay, head;                   /* measurement delay in steps; oldest entry of hist */
     double hist[(MAX_DELAY > 0 ? MAX_DELAY : 1) * NX];   /* the states of the last delay steps */

@@ -7,12 +7,14 @@
  *   2. every Real parameter finite (a limit: > 0 or +INF);
  *   3. the ranges of the Real keys, in table order, entry by entry;
  *   4. the LQ weights: diagonal entries in their range, off-diagonal ones within +-high,
- *      each matrix exactly symmetric.
+ *      each matrix exactly symmetric;
+ *   5. across parameters: the plant's initial state within its stops, |P[i,:] x0| <= travel[i].
  *
  * A refusal is "<variable>: <text>, got <value>" in why; nothing here knows FMI.
  */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "model.h"
 
@@ -59,6 +61,45 @@ static int weight(const State *s, const Rule *r, char *why, size_t len)
     return 1;
 }
 
+#if defined(MODEL_PLANT)
+/* rules.py's _within: |P[i,:] x0| <= travel[i] for every stop, summed left to right over the
+ * nonzero entries of the row */
+static int within(const State *s, const Rule *r, char *why, size_t len)
+{
+    double x0[NX], P[NSTOP * NX], travel[NSTOP];
+    char names[400], name[64], output[64], limit[64], x[40], y[40];
+    int i, j, support, first = -1;
+    source_values(s, &SRC_x0, x0);
+    source_values(s, &SRC_P, P);
+    source_values(s, &SRC_travel, travel);
+    for (i = 0; i < NSTOP; ++i) {
+        double pos = 0.0;
+        for (j = 0; j < NX; ++j)
+            if (P[i * NX + j] != 0.0) pos += P[i * NX + j] * x0[j];
+        if (fabs(pos) <= travel[i]) continue;
+        names[0] = '\0';
+        support = 0;
+        for (j = 0; j < NX; ++j) {
+            size_t used = strlen(names);
+            if (P[i * NX + j] == 0.0) continue;
+            if (!support) first = j;
+            entry_name(&SRC_x0, j, name, sizeof name);
+            snprintf(names + used, sizeof names - used, "%s%s", support ? ", " : "", name);
+            ++support;
+        }
+        if (support == 1 && fabs(P[i * NX + first]) == 1.0)
+            entry_name(&SRC_x0, first, output, sizeof output);
+        else
+            snprintf(output, sizeof output, "P[%d,:] x0", i + 1);
+        entry_name(&SRC_travel, i, limit, sizeof limit);
+        snprintf(why, len, "%s: %s (|%s| <= %s = %s), got %s", names, r->text, output, limit,
+                 number(travel[i], x, sizeof x), number(pos, y, sizeof y));
+        return 0;
+    }
+    return 1;
+}
+#endif
+
 int check_rules(const State *s, char *why, size_t len)
 {
     int i, k;
@@ -90,5 +131,9 @@ int check_rules(const State *s, char *why, size_t len)
     }
     for (i = 0; i < N_RULES; ++i)                     /* 4. the LQ weights */
         if (RULES[i].kind == RULE_WEIGHT && !weight(s, &RULES[i], why, len)) return 0;
+#if defined(MODEL_PLANT)
+    for (i = 0; i < N_RULES; ++i)                     /* 5. across parameters */
+        if (RULES[i].kind == RULE_WITHIN && !within(s, &RULES[i], why, len)) return 0;
+#endif
     return 1;
 }

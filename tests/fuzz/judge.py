@@ -335,6 +335,12 @@ class Judge:
                 ok = validity(self.fmu, v, self.values.get((v.type, v.vr)))
                 verdicts.append((ok, v))
         bad = [v.name for ok, v in verdicts if ok is False] + self._bad_noise()
+        if self.fmu.kind == "plant":
+            # across parameters (rules.py's "within"): the start within the stops
+            x0, travel = self.value_of("x0_pos"), self.value_of("travel")
+            if (isinstance(x0, float) and isinstance(travel, float) and math.isfinite(x0)
+                    and not math.isnan(travel) and abs(x0) > travel):
+                bad.append("x0_pos")
 
         def go(res):
             m = self.m
