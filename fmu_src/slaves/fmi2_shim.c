@@ -47,7 +47,8 @@
  *     resources/python_env.txt) and that the resource location is this FMU's
  *     resources folder (pythonfmu dereferences a null class otherwise). The
  *     FMU state carries the machine state: the shim wraps pythonfmu's state
- *     object, and its serialized form has a header of its own.
+ *     object, and its serialized form has a header of its own (magic, format,
+ *     GUID, machine state, t_next), covered with the payload by one checksum.
  *  8. Speed. The slave announces its block of values (one log line the shim
  *     keeps): fmi2GetReal, fmi2GetBoolean of outputs and fmi2SetReal of inputs are then served from it
  *     with no call into Python. A host thread that is not Python's keeps one
@@ -293,7 +294,7 @@ typedef struct {
 
 #define SHIM_STATE_MAGIC 0x53484d32u
 #define SERIAL_MAGIC "MSPYFMU"
-#define SERIAL_VERSION 1u
+#define SERIAL_VERSION 2u
 #define SERIAL_GUID 64
 #define SERIAL_HEADER (sizeof SERIAL_MAGIC + sizeof(unsigned) + SERIAL_GUID + sizeof(int) \
                        + sizeof(double) + sizeof(unsigned long long))
@@ -752,6 +753,15 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_
     return status;
 }
 
+/* The checksum of a serialized state: every byte but the checksum's own (the header's last
+ * field), so a change of any one byte, the GUID's padding and the header's t_next included,
+ * is refused (fmi2_checksum.h: a single byte's change always changes the checksum). */
+static unsigned long long serial_checksum(const unsigned char *bytes, size_t size)
+{
+    size_t head = SERIAL_HEADER - sizeof(unsigned long long);
+    return checksum_more(checksum(bytes, head), bytes + SERIAL_HEADER, size - SERIAL_HEADER);
+}
+
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size)
 {
     ShimState *w = shim_state(state);
@@ -770,13 +780,13 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte b
                       "(fmi2SerializedFMUstateSize)", size, SERIAL_HEADER + needed);
     status = settle(S(c), inner.fmi2SerializeFMUstate(S(c)->c, w->inner, bytes + SERIAL_HEADER, needed));
     if (status > fmi2Warning) return status;
-    sum = checksum((const unsigned char *)bytes + SERIAL_HEADER, needed);
     memcpy(p, SERIAL_MAGIC, sizeof SERIAL_MAGIC); p += sizeof SERIAL_MAGIC;
     memcpy(p, &version, sizeof version); p += sizeof version;
     memset(p, 0, SERIAL_GUID);
     memcpy(p, S(c)->guid, strlen(S(c)->guid)); p += SERIAL_GUID;
     memcpy(p, &w->machine, sizeof w->machine); p += sizeof w->machine;
     memcpy(p, &w->t_next, sizeof w->t_next); p += sizeof w->t_next;
+    sum = serial_checksum((const unsigned char *)bytes, SERIAL_HEADER + needed);
     memcpy(p, &sum, sizeof sum);
     return status;
 }
@@ -810,7 +820,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     memcpy(&t_next, bytes + sizeof SERIAL_MAGIC + sizeof version + SERIAL_GUID + sizeof machine,
            sizeof t_next);
     memcpy(&sum, bytes + SERIAL_HEADER - sizeof sum, sizeof sum);
-    if (sum != checksum((const unsigned char *)bytes + SERIAL_HEADER, size - SERIAL_HEADER))
+    if (sum != serial_checksum((const unsigned char *)bytes, size))
         return refuse(S(c), "fmi2DeSerializeFMUstate: the state is damaged (truncated or altered: "
                       "its checksum does not match)");
     if (version != SERIAL_VERSION || !FMI2_STATE_VALID(machine) || machine == ST_FATAL ||

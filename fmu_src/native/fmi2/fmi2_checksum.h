@@ -9,15 +9,25 @@
 
 #include <stddef.h>
 
-static unsigned long long checksum(const unsigned char *bytes, size_t n)
+#define CHECKSUM_START 1469598103934665603ULL
+
+/* The hash h continued over n more bytes: checksum_more(checksum(a, m), b, n) is the checksum
+ * of a and b one after the other. Each byte's step (xor, then a multiplication by an odd
+ * number modulo 2^64) is a bijection of h, so two byte strings of one length that differ in a
+ * single byte always have different checksums. */
+static unsigned long long checksum_more(unsigned long long h, const unsigned char *bytes, size_t n)
 {
-    unsigned long long h = 1469598103934665603ULL;
     size_t k;
     for (k = 0; k < n; ++k) {
         h ^= bytes[k];
         h *= 1099511628211ULL;
     }
     return h;
+}
+
+static unsigned long long checksum(const unsigned char *bytes, size_t n)
+{
+    return checksum_more(CHECKSUM_START, bytes, n);
 }
 
 #endif
