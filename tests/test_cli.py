@@ -137,8 +137,8 @@ def test_a_run_replaces_its_folder_and_a_failed_run_is_marked_partial(capsys, fm
     (out / "stale.png").write_text("an earlier run's figure")
     status, _, _ = run(capsys, ["--fmus", fmu_dir, *STEP, "--out", out])
     assert status == 0 and not (out / "stale.png").exists()
-    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "metrics.json", "response.png",
-                                                           "result.csv"])
+    assert sorted(p.name for p in out.iterdir()) == sorted([MARKER, "manifest.json", "metrics.json",
+                                                           "response.png", "result.csv"])
     status, _, err = run(capsys, ["--fmus", fmu_dir, *STEP, "--out", out, "--param", "controller.r_u=-1"])
     assert status == 1 and "r_u: the LQ input weight must be > 0" in err and err.count("\n") == 1
     assert (out / "PARTIAL.txt").is_file() and (out / "result.csv").is_file()

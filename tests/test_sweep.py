@@ -15,16 +15,21 @@ GRID = ["--mode", "multiscale", "--mode", "conventional", "--duration", "0.1",
         "--vary", "controller.q_int=1e10,x1", "--vary", "plant.a21=x0.9,x1.1"]
 
 
-def sweep(capsys, fmu_dir, out, *extra, flavour="native"):
+def sweep(capsys, fmu_dir, out, *extra, flavour="native", expect=0):
     status = main(["--fmus", str(fmu_dir), "--flavour", flavour, "sweep", *extra, "--out", str(out)])
     captured = capsys.readouterr()
-    assert status == 0, captured.err
+    assert status == expect, captured.err
+    sweep.err = captured.err
     return read_runs(out / "runs.csv")
 
 
 def test_a_sweep_run_equals_a_step_run_bit_for_bit(capsys, fmu_dir, tmp_path):
     rows = sweep(capsys, fmu_dir, tmp_path / "s", *GRID, "--workers", "2", "--load", "0.1@0.06")
-    assert len(rows) == 8 and all(r["status"] == "ok" for r in rows)
+    assert len(rows) == 8
+    # a run is ok, or its step never settled before the load came (a settling time of inf,
+    # kept in the table): nothing else happens on this grid
+    for r in rows:
+        assert r["status"] == ("ok" if np.isfinite(r["settling_time_s"]) else "not settled"), r
     for row in rows[:3]:
         sc = Scenario(mode=row["mode"], duration=0.1, loads=[(0.06, 0.1)], flavour="native",
                       controller={"q_int": row["controller.q_int"]}, plant={"a21": row["plant.a21"]})
@@ -39,7 +44,8 @@ def test_a_sweep_run_equals_a_step_run_bit_for_bit(capsys, fmu_dir, tmp_path):
                  "--param", f"plant.a21={first['plant.a21']!r}", "--out", str(tmp_path / "step")]) == 0
     step = json.loads((tmp_path / "step" / "metrics.json").read_text())
     for key in METRICS:
-        assert first[key] == step[key] or (np.isnan(first[key]) and step[key] is None), key
+        assert first[key] == float(step[key]) or (np.isnan(first[key]) and step[key] == "nan"), key
+    assert step["status"] == first["status"]
     for png in ("hist_overshoot_pct.png", "overshoot_pct_vs_plant.a21.png", "grid_map.png"):
         assert (tmp_path / "s" / png).stat().st_size > 5000
 
@@ -58,11 +64,15 @@ def test_a_rerun_skips_the_runs_done_and_completes_the_rest(capsys, fmu_dir, tmp
 
 def test_a_failing_run_is_recorded_not_fatal(capsys, fmu_dir, tmp_path):
     rows = sweep(capsys, fmu_dir, tmp_path / "s", "--mode", "multiscale", "--duration", "0.05",
-                 "--vary", "controller.r_u=-1,1", "--vary", "plant.a21=x1,x8", "--workers", "2")
+                 "--vary", "controller.r_u=-1,1", "--vary", "plant.a21=x1,x8", "--workers", "2",
+                 expect=1)
+    # every run is written, then the sweep exits 1 with one line naming the count and a reason
+    assert len(rows) == 4 and sweep.err.count("\n") == 1
+    assert "2 of 4 runs failed (the first: failed: " in sweep.err and "r_u" in sweep.err
     status = {(r["controller.r_u"], round(r["plant.a21"])): r["status"] for r in rows}
     assert status[(-1.0, 5478)].startswith("failed: ") and "r_u: the LQ input weight" in status[(-1.0, 5478)]
     assert status[(1.0, 5478)] == "ok"
-    assert status[(1.0, 43820)] == "unstable"
+    assert status[(1.0, 43820)] == "unstable, not settled"
 
 
 def test_one_and_two_workers_give_the_same_rows(capsys, fmu_dir, tmp_path):

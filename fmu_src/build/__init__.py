@@ -16,6 +16,7 @@ version's scalar names: ``MultiscaleController.fmu``, ``MaglevPlant.fmu``
 """
 
 import json
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -48,16 +49,36 @@ def _validate(fmu):
     return fmu
 
 
-def build(out_dir, native=False, spec=None, win64=None, python=True):
+def build(out_dir, native=False, spec=None, win64=None, python=True, report=None):
     """Build, complete, validate and smoke-run the FMUs into ``out_dir``; return the files written.
 
     ``python``: the Python flavour (pythonfmu); ``native``: the native C flavour too (with a
     ``spec`` both flavours are built unless ``python`` is False); ``python=False`` builds the
     native flavour alone, which needs neither pythonfmu nor anything of the Python flavour.
     ``spec``: a spec file (JSON, :mod:`multiscale_fmu.interface.spec`). ``win64``: also a win64
-    binary of the native FMUs (default: when mingw-w64 is installed).
+    binary of the native FMUs (default: when mingw-w64 is installed). ``report``: a callable
+    given one line per finished stage (``[3/10] smoke-ran MaglevPlant.fmu``), the build's
+    progress.
     """
     (controller, plant), raw = _interfaces(spec)
+    native = native or spec is not None or not python
+    final = Path(out_dir).resolve()
+    # Everything is made, validated and smoke-run in a private folder and moved into out_dir
+    # only when all of it is good: a failed build leaves nothing there that looks finished.
+    with tempfile.TemporaryDirectory(prefix="build_fmu_") as tmp:
+        built = _build_into(Path(tmp) / "out", Path(tmp), controller, plant, raw, spec, native,
+                            python, win64, report or (lambda line: None))
+        final.mkdir(parents=True, exist_ok=True)
+        moved = []
+        for path in built:
+            target = final / path.name
+            shutil.move(str(path), str(target))
+            moved.append(target)
+    return moved
+
+
+def _build_into(out_dir, tmp, controller, plant, raw, spec, native, python, win64, report):
+    """The files of :func:`build`, made in ``out_dir`` (``tmp``: scratch space)."""
     from ..interface.spec import loop_connections
 
     from .docs import variable_table
@@ -65,34 +86,42 @@ def build(out_dir, native=False, spec=None, win64=None, python=True):
     from .smoke import smoke_run
     from .ssp import write_ssp
 
-    native = native or spec is not None or not python
-    out_dir = Path(out_dir).resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir.mkdir(parents=True)
     built, pairs = [], {}
-    with tempfile.TemporaryDirectory(prefix="build_fmu_") as tmp:
-        for iface in (controller, plant):
-            table = out_dir / f"{iface.model_identifier}.variables.md"
-            table.write_text(variable_table(iface))
-            built.append(table)
-        if python:
-            from .python_fmu import build_python_fmu, compile_shim
+    flavours = int(python) + int(native)
+    stages = [0, 5 * flavours]          # per flavour: 2 FMUs built, 2 smoke runs, 1 SSP
 
-            shim = compile_shim(tmp)
-            for iface in (controller, plant):
-                fmu = _validate(build_python_fmu(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
-                built.append(fmu)
-                pairs.setdefault("", {})[iface.kind] = fmu
-        if native:
-            for iface in (controller, plant):
-                fmu = _validate(build_native(iface, out_dir, tmp, win64=win64))
-                built.append(fmu)
-                pairs.setdefault("Native", {})[iface.kind] = fmu
+    def done(what, path):
+        stages[0] += 1
+        report(f"[{stages[0]}/{stages[1]}] {what} {path.name}")
+
+    for iface in (controller, plant):
+        table = out_dir / f"{iface.model_identifier}.variables.md"
+        table.write_text(variable_table(iface))
+        built.append(table)
+    if python:
+        from .python_fmu import build_python_fmu, compile_shim
+
+        shim = compile_shim(tmp)
+        for iface in (controller, plant):
+            fmu = _validate(build_python_fmu(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
+            done("built and validated", fmu)
+            built.append(fmu)
+            pairs.setdefault("", {})[iface.kind] = fmu
+    if native:
+        for iface in (controller, plant):
+            fmu = _validate(build_native(iface, out_dir, tmp, win64=win64))
+            done("built and validated", fmu)
+            built.append(fmu)
+            pairs.setdefault("Native", {})[iface.kind] = fmu
 
     # Smoke runs: a setpoint for the controller, a force for the plant
     first = lambda iface, key: iface.variables[iface.vrs(key)[0]].name  # noqa: E731
     for suffix, fmus in pairs.items():
         smoke_run(fmus["controller"], {first(controller, "r"): 1e-3})
+        done("smoke-ran", fmus["controller"])
         smoke_run(fmus["plant"], {first(plant, "u"): 1.0})
+        done("smoke-ran", fmus["plant"])
 
     # The closed loop as SSP archives
     links = loop_connections(controller.variables, plant.variables)
@@ -103,4 +132,5 @@ def build(out_dir, native=False, spec=None, win64=None, python=True):
     for suffix, fmus in pairs.items():
         built.append(write_ssp(out_dir / f"{name}{suffix}.ssp", f"{name}{suffix}", dict(fmus), links,
                                parameters))
+        done("wrote", built[-1])
     return built

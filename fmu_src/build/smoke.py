@@ -21,8 +21,15 @@ SMOKE = textwrap.dedent("""
     from fmpy import extract, simulate_fmu
     path, start = sys.argv[1], json.loads(sys.argv[2])
     folder = os.path.realpath(extract(path, tempfile.mkdtemp()))
-    res = simulate_fmu(folder, stop_time=0.01, step_size=2e-4, output_interval=2e-4,
-                       start_values=start)
+    said = []
+    def logger(env, name, status, category, message):
+        said.append(message.decode(errors="replace") if isinstance(message, bytes) else str(message))
+    try:
+        res = simulate_fmu(folder, stop_time=0.01, step_size=2e-4, output_interval=2e-4,
+                           start_values=start, logger=logger)
+    except Exception as exc:
+        text = str(exc).rstrip(".")
+        sys.exit(f"{text}: " + " ".join(said[-1].split()) if said else text)
     for name in res.dtype.names:
         if not all(math.isfinite(v) for v in res[name]):
             sys.exit(f"{path}: output {name} is not finite")

@@ -39,6 +39,7 @@ from pathlib import Path
 from ... import __version__
 from ..runtime import interrupts
 from ..runtime.fmu import FmuError
+from ..runtime.manifest import Manifest
 from ..runtime.master import RunError
 from . import bench, build, crosscheck, paper, ssp, step, sweep
 from .options import Parser, UsageError, global_options
@@ -77,6 +78,7 @@ def _main(argv, prog):
     try:
         args = parser(prog).parse_args(argv)
         args.prog, args.fmus = prog, Path(args.fmus)
+        args.manifest = Manifest(args.command, argv)
         if getattr(args, "record", None) is None:
             status = args.run(args)
         else:

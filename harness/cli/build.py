@@ -41,7 +41,8 @@ def run(args):
 
     try:
         for fmu in build(args.out, native=args.native, spec=spec_file(args.spec),
-                         python=args.flavour == "python"):
+                         python=args.flavour == "python",
+                         report=lambda line: print(f"build: {line}", file=sys.stderr, flush=True)):
             print(f"built {fmu}")
     except SpecError as exc:
         raise UsageError(f"argument --spec: {exc}") from None

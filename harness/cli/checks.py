@@ -12,6 +12,7 @@ import zipfile
 from ..runtime.files import check_output_folder
 from ..runtime.fmu import model_description
 from ..runtime.loop import InterfaceError, loop_signals
+from ..runtime.signals import band_samples
 from ..runtime.scenario import H, MissingFmuError, Scenario, scenario_paths
 from .advice import limit_notes
 from .options import UsageError
@@ -30,13 +31,18 @@ def check_out(path, option="--out"):
         raise UsageError(f"argument {exc}") from None
 
 
+def memory_total():
+    """This machine's memory in bytes (8 GiB where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2 ** 30
+
+
 def memory_check(n_steps, columns, option="--duration"):
     """Refuse a record that would not fit: about 3 copies of n_steps x columns floats."""
     need = 3 * 8 * n_steps * max(columns, 1)
-    try:
-        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        total = 8 * 2 ** 30
+    total = memory_total()
     if need > total / 2:
         raise UsageError(f"argument {option}: {n_steps} communication steps of {columns} "
                          f"recorded signals need about {need / 2 ** 30:.1f} GiB, more than half of "
@@ -63,7 +69,12 @@ def typed_value(var, text, where):
 def parameters(args, paths):
     """--param values by instance, checked against the FMUs' modelDescriptions."""
     out = {"controller": {}, "plant": {}}
+    given = {}
     for inst, name, text in args.param:
+        if (inst, name) in given:
+            raise UsageError(f"argument --param: {inst}.{name} given twice ({inst}.{name}="
+                             f"{given[inst, name]} and {inst}.{name}={text}): give it once")
+        given[inst, name] = text
         md = model_description(paths[inst])
         variables = {v.name: v for v in md.modelVariables}
         var = variables.get(name)
@@ -105,9 +116,35 @@ def fmus(args):
     return paths, loop
 
 
+#: Options that set a controller parameter: (option, attribute, parameter).
+OPTION_PARAMETERS = (("--q-int", "q_int", "q_int"), ("--mode", "mode", "mode"))
+
+
+def check_conflicts(args, params, loop):
+    """Refuse a parameter given both by an option and by --param, and a --param on an input
+    the scenario drives (its value would be overwritten at every step)."""
+    for option, attribute, name in OPTION_PARAMETERS:
+        if getattr(args, attribute, None) is not None and name in params["controller"]:
+            raise UsageError(f"argument --param: controller.{name} and {option} both set the "
+                             f"controller's {name}: give one of them")
+    driven = {("controller", loop.setpoints[args.channel - 1]),
+              ("plant", loop.loads[args.load_channel - 1])}
+    driven |= {("plant", n) for n in loop.noises}
+    driven |= {(c.dst, c.dst_var) for c in loop.connections}
+    for inst, names in params.items():
+        for name in names:
+            if (inst, name) in driven:
+                raise UsageError(f"argument --param: {inst}.{name} is an input the scenario drives "
+                                 "at every step (the setpoint by --amplitude/--setpoint, the load by "
+                                 "--load, the noise by --noise-*, or the other FMU): it cannot be "
+                                 "set")
+
+
 def check_step(args, with_out=True):
     paths, loop = fmus(args)
     params = parameters(args, paths)
+    if args.channel <= len(loop.setpoints) and args.load_channel <= len(loop.loads):
+        check_conflicts(args, params, loop)
     d, t0 = args.duration, args.step_at
     if args.amplitude == 0:
         raise UsageError("argument --amplitude: must not be 0")
@@ -128,6 +165,13 @@ def check_step(args, with_out=True):
         if sigma < 0 or not 0 < cutoff < 0.5 / H:
             raise UsageError(f"argument --random-load: expected SIGMA >= 0 and a cutoff in (0, "
                              f"{0.5 / H:g}) Hz, got {sigma:g}@{cutoff:g}")
+        need = 3 * 8 * band_samples(H, cutoff)
+        if need > memory_total() / 4:
+            lowest = 3 * 8 * 20 * 0.5 / H / (memory_total() / 4)
+            raise UsageError(f"argument --random-load: a cutoff of {cutoff:g} Hz needs a filter "
+                             f"response of {band_samples(H, cutoff):.3g} samples (about "
+                             f"{need / 2 ** 30:.3g} GiB), more than a quarter of this machine's "
+                             f"memory: use a cutoff of at least {lowest:.2g} Hz")
     if args.channel > len(loop.setpoints):
         raise UsageError(f"argument --channel: must lie in 1..{len(loop.setpoints)} (the tracked "
                          f"outputs), got {args.channel}")
@@ -148,6 +192,10 @@ def check_step(args, with_out=True):
 
 
 def scenario_of(args, params, **kw):
+    """The Scenario of the options and the --param values (a --param controller.q_int is the
+    scenario's q_int too: one value, wherever it came from)."""
+    if kw.get("q_int", 0) is None:
+        kw["q_int"] = params["controller"].get("q_int", Scenario.q_int)
     band = None
     if getattr(args, "random_load", None):
         cutoff, sigma = args.random_load

@@ -124,8 +124,9 @@ def global_options(p, defaults):
 
 def scenario_options(s, required):
     """The scenario of a run (``step``, and every run of a ``sweep``)."""
-    s.add_argument("--q-int", type=number("nonnegative"), default=1e12,
-                   help="LQ integral weight of the scalar controller (default 1e12)")
+    s.add_argument("--q-int", type=number("nonnegative"), default=None,
+                   help="LQ integral weight of the scalar controller (default 1e12; the same as "
+                   "--param controller.q_int, so give one of them)")
     s.add_argument("--amplitude", type=number(), required=required, default=None if required else 1e-3,
                    help="step size (m)" + ("" if required else ", default 1e-3"))
     s.add_argument("--duration", type=number("positive"), required=required,

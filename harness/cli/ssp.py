@@ -41,7 +41,7 @@ def run(args):
         if args.out:
             with output_folder(args.out) as out:
                 write_table(out / "result.csv", exc.partial.table)
-                (out / "PARTIAL.txt").write_text(f"This run stopped before it ended: {exc}\n")
+                raise                          # the folder is marked partial, with the reason
         raise
     last = result.table[-1]
     print(f"{args.file}: {len(result.table)} steps of {result.h:g} s ({result.order})")

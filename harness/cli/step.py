@@ -8,8 +8,8 @@ import numpy as np
 from ..runtime.files import output_folder, write_json
 from ..runtime.scenario import MODES, segment_metrics
 from .checks import check_out, check_step, fmus, parameters, scenario_of
-from .options import count, scenario_options
-from .output import LOAD_KEYS, run_into, table
+from .options import UsageError, count, scenario_options
+from .output import LOAD_KEYS, label_of, run_into, table
 from .record import add_record_option
 
 __all__ = ["add_parsers"]
@@ -43,9 +43,9 @@ def run(args):
                    noise_pos=args.noise_pos, noise_vel=args.noise_vel, loads=list(args.load),
                    setpoints=list(args.setpoint), seed=args.seed, channel=args.channel,
                    load_channel=args.load_channel)
-    with output_folder(args.out) as out:
+    with output_folder(args.out, manifest=args.manifest) as out:
         result, metrics = run_into(sc, args.fmus, out, every=args.record_every,
-                               stream=args.stream)
+                                   stream=args.stream, manifest=args.manifest)
     steps = [(label, m) for label, m in segment_metrics(sc, result) if "overshoot_pct" in m]
     loads = [(label, m) for label, m in segment_metrics(sc, result) if "peak_deviation_m" in m]
     print(table(steps))
@@ -54,7 +54,8 @@ def run(args):
         print(table(loads, LOAD_KEYS))
     if metrics.get("time_at_stop_s"):
         print(f"\nat a travel stop (plant.at_stop) for {metrics['time_at_stop_s'] * 1e3:g} ms of the run")
-    print(f"wrote {args.out}/result.csv, metrics.json, response.png")
+    print(f"\nstatus: {metrics['status']}")
+    print(f"wrote {args.out}/result.csv, metrics.json, response.png, manifest.json")
 
 
 def run_demo(args):
@@ -62,19 +63,22 @@ def run_demo(args):
 
     paths, _ = fmus(args)
     params = parameters(args, paths)
+    if "mode" in params["controller"]:
+        raise UsageError("argument --param: controller.mode: the demo runs the multiscale and the "
+                         "conventional mode (use step --mode for one)")
     check_out(args.out)
     runs, rows = [], []
-    with output_folder(args.out) as out:
+    with output_folder(args.out, manifest=args.manifest) as out:
         for mode in ("multiscale", "conventional"):
-            sc = scenario_of(args, params, mode=mode, amplitude=1e-3, duration=0.3, q_int=1e12,
+            sc = scenario_of(args, params, mode=mode, amplitude=1e-3, duration=0.3, q_int=None,
                            noise_pos=DEMO_NOISE_POS, loads=[DEMO_LOAD], seed=args.seed)
             (out / mode).mkdir()
-            result, metrics = run_into(sc, args.fmus, out / mode)
-            runs.append((sc.label(), result))
-            rows.append((sc.label(), metrics))
+            result, metrics = run_into(sc, args.fmus, out / mode, manifest=args.manifest)
+            runs.append((label_of(sc, result), result))
+            rows.append((label_of(sc, result), metrics))
         noise = runs[0][1]["plant.n_pos"] if "plant.n_pos" in runs[0][1].columns else np.zeros(1)
         plot_responses(out / "response.png", runs, 1e-3,
-                       "1-mm step, multiscale vs conventional optimal PI (q_int = 1e12), "
+                       f"1-mm step, {' vs '.join(label for label, _ in runs)}, "
                        f"noise {np.ptp(noise) * 1e9:.0f} nm p-p, load step {DEMO_LOAD[1]:g} N at "
                        f"{DEMO_LOAD[0]:g} s", [DEMO_LOAD])
         write_json(out / "metrics.json", {label.split(" ")[0]: m for label, m in rows})
@@ -83,5 +87,6 @@ def run_demo(args):
     print(table(rows))
     for label, m in rows:
         print(f"{label}: load peak deviation {m['load1_peak_deviation_m'] * 1e6:.2f} µm, "
-              f"recovery to 5 % of the peak {m['load1_recovery_time_s'] * 1e3:.1f} ms")
+              f"recovery to 5 % of the peak {m['load1_recovery_time_s'] * 1e3:.1f} ms; "
+              f"status: {m['status']}")
     print(f"wrote {args.out}/response.png and {args.out}/<mode>/result.csv, metrics.json, response.png")

@@ -2,13 +2,17 @@
 
 import difflib
 import math
+import re
+import sys
 import time
 from pathlib import Path
 
 from ..runtime.files import write_json
 from ..runtime.fmu import model_description
+from ..runtime.interrupts import Interrupted
+from ..runtime.manifest import start_values
 from ..runtime.scenario import MODES
-from .checks import check_step, fmus
+from .checks import OPTION_PARAMETERS, check_step, fmus
 from .options import UsageError, count, scenario_options
 from .record import add_record_option
 
@@ -49,10 +53,10 @@ def percent(text, where):
     return kind, value
 
 
-def sweep_targets(args, paths, options):
-    """``{instance.name: text}`` of --vary or --spread, each a parameter of the FMUs; and the
-    start values."""
-    out, starts = {}, {}
+def sweep_targets(args, paths, options, params=None, option="--vary/--spread"):
+    """``{instance.name: text}`` of --vary or --spread, each a parameter of the FMUs given once
+    and not also by --param or an option; the start values; and the variables."""
+    out, starts, kinds = {}, {}, {}
     for text in options:
         target, sep, values = text.partition("=")
         inst, dot, name = target.partition(".")
@@ -66,9 +70,24 @@ def sweep_targets(args, paths, options):
                                                      if v.causality == "parameter"], n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
             raise UsageError(f"argument --vary/--spread: {inst} has no parameter {name!r}{hint}")
+        if target in out:
+            raise UsageError(f"argument {option}: {target} given twice: give it once, with all "
+                             "its values")
+        if params is not None and name in params[inst]:
+            raise UsageError(f"argument {option}: {target} is also set by --param {target}: give "
+                             "one of them")
+        for opt, attribute, pname in OPTION_PARAMETERS:
+            if inst == "controller" and name == pname:
+                if pname == "mode":
+                    raise UsageError(f"argument {option}: {target}: the modes of a sweep are "
+                                     "chosen by --mode (repeatable), which also labels the runs")
+                if getattr(args, attribute, None) is not None:
+                    raise UsageError(f"argument {option}: {target} and {opt} both set the "
+                                     f"controller's {pname}: give one of them")
         out[target] = values
         starts[target] = float(var.start)
-    return out, starts
+        kinds[target] = var
+    return out, starts, kinds
 
 
 def run(args):
@@ -78,7 +97,8 @@ def run(args):
     paths, _ = fmus(args)
     modes = args.mode or list(MODES)
     scenario = dict(amplitude=args.amplitude, duration=args.duration, step_time=args.step_at,
-                    q_int=args.q_int, order=args.order, noise_pos=args.noise_pos,
+                    q_int=args.q_int if args.q_int is not None else
+                    params["controller"].get("q_int", 1e12), order=args.order, noise_pos=args.noise_pos,
                     noise_vel=args.noise_vel, loads=list(args.load), setpoints=list(args.setpoint),
                     seed=args.seed, channel=args.channel, load_channel=args.load_channel,
                     flavour=args.flavour, pair=args.pair,
@@ -87,8 +107,15 @@ def run(args):
                     plant_fmu=str(args.plant) if args.plant else None)
     if args.random_load:
         scenario["band_load"] = (args.random_load[1], args.random_load[0])
-    vary, starts = sweep_targets(args, paths, args.vary)
-    spread, spread_starts = sweep_targets(args, paths, args.spread)
+    vary, starts, kinds = sweep_targets(args, paths, args.vary, params, "--vary")
+    spread, spread_starts, spread_kinds = sweep_targets(args, paths, args.spread, params, "--spread")
+    both = sorted(set(vary) & set(spread))
+    if both:
+        raise UsageError(f"argument --vary/--spread: {both[0]} is given by both")
+    for target, var in spread_kinds.items():
+        if var.type != "Real":
+            raise UsageError(f"argument --spread: {target} is an {var.type}: only Real "
+                             "parameters can be spread (use --vary with its values)")
     starts.update(spread_starts)
     if args.preset:
         if vary or spread:
@@ -107,18 +134,32 @@ def run(args):
         if spread:
             raise UsageError("argument --spread: needs --monte-carlo N")
         try:
-            specs = sw.grid_runs(scenario, modes, {k: v.split(",") for k, v in vary.items()}, starts)
+            specs = sw.grid_runs(scenario, modes, {k: v.split(",") for k, v in vary.items()}, starts,
+                                 {k: v.type for k, v in kinds.items()})
         except ValueError as exc:
             raise UsageError(f"argument {exc}") from None
         grid = list(vary) if len(vary) == 2 else None
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"argument --out: {out} is a file, not a folder")
+    if args.scheduler:
+        check_scheduler(args.scheduler)
     out.mkdir(parents=True, exist_ok=True)
+    manifest = args.manifest
+    base = {inst: dict(start_values(p), **params[inst]) for inst, p in paths.items()}
+    manifest.add_run("sweep", scenario, paths, base, "running", runs=len(specs),
+                     varied=sorted({k for spec in specs for k in spec.varied}),
+                     note="parameters: the FMUs' start values with --param; each run's varied "
+                          "values and status are in runs.csv")
+    manifest.write(out / "manifest.json")
     print(f"sweep: {len(specs)} runs ({len(modes) if not args.preset else 4} modes) into {out}")
     started = time.monotonic()
-    rows = sw.run_sweep(specs, args.fmus, out, workers=args.workers, scheduler=args.scheduler,
-                        progress=True)
+    try:
+        rows = sw.run_sweep(specs, args.fmus, out, workers=args.workers, scheduler=args.scheduler,
+                            progress=True)
+    except BaseException as exc:
+        manifest.finish(str(exc) if isinstance(exc, Interrupted) else f"failed: {exc}")
+        raise
     elapsed = time.monotonic() - started
     wanted = {s.key for s in specs}
     rows = [r for r in rows if r["key"] in wanted]
@@ -131,5 +172,43 @@ def run(args):
                                     "spread": args.spread, "preset": args.preset, "seed": args.seed})
     print(table)
     failed = sum(r["status"].startswith("failed") for r in rows)
-    print(f"wrote {out}/runs.csv ({len(rows)} runs, {failed} failed, {elapsed:.0f} s), summary.md "
-          "and figures")
+    manifest.data["runs"][0]["status"] = "done"
+    manifest.finish("ok" if not failed else f"failed: {failed} of {len(rows)} runs failed")
+    print(f"wrote {out}/runs.csv ({len(rows)} runs, {failed} failed, {elapsed:.0f} s), summary.md, "
+          "manifest.json and figures")
+    if failed:
+        first = next(r for r in rows if r["status"].startswith("failed"))
+        print(f"{args.prog}: {failed} of {len(rows)} runs failed (the first: {first['status']}); "
+              f"their rows are in {out}/runs.csv", file=sys.stderr)
+        return 1
+
+
+def check_scheduler(address, timeout=5):
+    """Refuse (exit 2) a scheduler address that is malformed, does not answer within
+    ``timeout`` seconds, or has no worker."""
+    if not re.fullmatch(r"(tcp|tls|ucx|ws|wss)://[^\s/:]+(:\d+)?|[\w.-]+:\d+", address):
+        raise UsageError(f"argument --scheduler: expected tcp://HOST:PORT (or HOST:PORT), got "
+                         f"{address!r}")
+    import logging
+
+    from dask.distributed import Client
+
+    quiet = logging.getLogger("distributed")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
+    try:
+        try:
+            client = Client(address, timeout=f"{timeout}s")
+        except (OSError, TimeoutError) as exc:
+            raise UsageError(f"argument --scheduler: no Dask scheduler answers at {address} within "
+                             f"{timeout} s ({type(exc).__name__})") from None
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except (OSError, TimeoutError):
+            raise UsageError(f"argument --scheduler: the scheduler at {address} has no worker "
+                             f"(none joined within {timeout} s): start some with dask worker "
+                             f"{address}") from None
+        finally:
+            client.close()
+    finally:
+        quiet.setLevel(level)

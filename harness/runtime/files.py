@@ -54,6 +54,8 @@ def json_safe(value):
         return float(value) if np.isfinite(value) else repr(float(value))
     if isinstance(value, np.integer):
         return int(value)
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
     return value
 
 
@@ -91,7 +93,7 @@ PARTIAL = "PARTIAL.txt"
 
 
 @contextmanager
-def output_folder(path, keep=False):
+def output_folder(path, keep=False, manifest=None):
     """The run's output folder ``path``, written in place: what it holds tells what happened.
 
     The folder (new, empty, or one this tool wrote: :func:`check_output_folder`) is emptied
@@ -99,7 +101,9 @@ def output_folder(path, keep=False):
     tool's, and given ``PARTIAL.txt`` saying that the run has not ended. When the run ends
     that file goes; when it fails or is interrupted the file says why and the files written
     so far stay; when the process is killed the file stays as it was: no hidden temporary
-    folder is left anywhere.
+    folder is left anywhere. ``manifest``: a :class:`~.manifest.Manifest`, written as
+    ``manifest.json`` from the start and given the command's status at the end (``ok`` unless
+    the command set one).
     """
     import datetime
     import sys
@@ -121,13 +125,19 @@ def output_folder(path, keep=False):
         f"This run has not ended: it started at {started} (process {os.getpid()}: "
         f"{' '.join(sys.argv)}).\nIf that process is no longer running it was killed; the files "
         "here are what it wrote until then.\n")
+    if manifest is not None:
+        manifest.write(path / "manifest.json")
     try:
         yield path
     except BaseException as exc:
         reason = str(exc) or type(exc).__name__
         (path / PARTIAL).write_text(f"This run stopped before it ended: {reason}\n"
                                     "The files here are what it computed until then.\n")
+        if manifest is not None:
+            manifest.finish(reason if reason.startswith("interrupted") else f"failed: {reason}")
         raise
+    if manifest is not None:
+        manifest.finish(manifest.data["status"] if manifest.data["status"] != "running" else "ok")
     (path / PARTIAL).unlink()
 
 

@@ -216,6 +216,25 @@ class Fmu2:
                 out.append(self._slave.getInteger([var.valueReference])[0])
         return out
 
+    def parameter_values(self):
+        """``{name: value}`` of every parameter (and calculated parameter), read from the
+        instance: after initialization, the values the run really has."""
+        out = {}
+        for kind, read, cast in (("Real", self._slave.getReal, float),
+                                 ("Integer", self._slave.getInteger, int),
+                                 ("Enumeration", self._slave.getInteger, int),
+                                 ("Boolean", self._slave.getBoolean, bool)):
+            names = [v.name for v in self.md.modelVariables if v.type == kind
+                     and v.causality in ("parameter", "calculatedParameter")]
+            if names:
+                try:
+                    values = read([self.variables[n].valueReference for n in names])
+                except FMICallException as exc:
+                    raise FmuError(self.name, f"fmi2Get{'Integer' if kind == 'Enumeration' else kind}",
+                                   exc.status, self.last_reason()) from None
+                out.update({n: cast(v) for n, v in zip(names, values)})
+        return {v.name: out[v.name] for v in self.md.modelVariables if v.name in out}
+
     def close(self):
         """Terminate (if initialized) and free the instance.
 

@@ -58,6 +58,7 @@ class Result:
     order: str
     h: float
     messages: dict = field(default_factory=dict)
+    parameters: dict = field(default_factory=dict)   # {instance: {name: value}} after initialization
     step_wall_s: float = float("nan")     # wall time of the stepping loop alone
     every: int = 1                        # the table keeps every K-th communication point
 
@@ -395,13 +396,14 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
                     rows=n_steps + 1 if direct else min(RING, n_steps + 1))
     recorder = Recorder(alg, n_steps, every, stream, observers, preview)
     bar = Progress("co-simulation", n_steps, "steps") if progress else None
-    k = 0
+    k, values = 0, {}
     with interrupts.deferred():
         try:
             start_values = start_values or {}
             for f in fmus:
                 f.initialize(t0, start_values.get(f.name))
             alg.read_outputs(0)
+            values = {f.name: f.parameter_values() for f in fmus}
             interrupts.check()
             wall0 = time.perf_counter()
             alg.steps(0, n_steps, recorder, bar)
@@ -411,6 +413,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
             recorder.close()
             partial = _result(recorder.table(k) if direct else recorder.table(), order, h, fmus,
                               every)
+            partial.parameters = values
             where = f" at t = {t0 + k * h:.6g} s (step {k} of {n_steps})"
             if interrupts.pending() is not None:     # a second signal, inside an FMU
                 raise interrupts.Interrupted(interrupts.pending(), where, partial) from None
@@ -423,6 +426,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     recorder.close()
     result = _result(recorder.table(n_steps) if direct else recorder.table(), order, h, fmus, every)
     result.step_wall_s = step_wall
+    result.parameters = values
     interrupts.check(" after the run's last step", result)   # a signal while the FMUs closed
     return result
 

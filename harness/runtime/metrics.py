@@ -33,7 +33,8 @@ def step_metrics(t, y, u, y0, target, t_step=0.0, band=0.02, tail=0.1):
     -------
     dict with ``overshoot_pct`` (peak beyond the target, % of the amplitude),
     ``rise_time_s`` (10 % to 90 %), ``settling_time_s`` (the last exit from the
-    band, from ``t_step``), ``steady_state_error_m`` (mean of target - y over
+    band, from ``t_step``; ``inf`` if it never settled in the window: longer than the
+    window, never left out), ``steady_state_error_m`` (mean of target - y over
     the tail), ``u_peak`` (max |u|).
     """
     t, y, u = (np.asarray(a, dtype=float) for a in (t, y, u))
@@ -49,7 +50,7 @@ def step_metrics(t, y, u, y0, target, t_step=0.0, band=0.02, tail=0.1):
     if outside.size == 0:
         settling = 0.0
     elif outside[-1] == len(z) - 1:
-        settling = float("nan")                          # not settled in the window
+        settling = float("inf")                          # not settled in the window
     else:
         settling = float(t[outside[-1] + 1])
     n_tail = max(1, int(round(tail * len(t))))
@@ -67,7 +68,7 @@ def load_metrics(t, y, target, t_load, band=0.05):
 
     Returns ``peak_deviation_m`` (max |y - target|), ``iae_m_s`` (integral of
     |y - target|, rectangle rule), ``recovery_time_s`` (the last exit from
-    ``target +- band * peak_deviation``, from ``t_load``; NaN if not recovered
+    ``target +- band * peak_deviation``, from ``t_load``; ``inf`` if not recovered
     in the window).
     """
     t, y = np.asarray(t, dtype=float), np.asarray(y, dtype=float)
@@ -79,7 +80,7 @@ def load_metrics(t, y, target, t_load, band=0.05):
     if outside.size == 0:
         recovery = 0.0
     elif outside[-1] == len(e) - 1:
-        recovery = float("nan")
+        recovery = float("inf")                          # not recovered in the window
     else:
         recovery = float(t[outside[-1] + 1])
     return {"peak_deviation_m": float(e.max()), "iae_m_s": float(e.sum() * dt),

@@ -7,7 +7,7 @@ channel, so the same seed gives the same noise whatever else is drawn.
 
 import numpy as np
 
-__all__ = ["times", "steps", "white_noise", "band_limited_noise", "Source", "Piecewise",
+__all__ = ["band_samples", "times", "steps", "white_noise", "band_limited_noise", "Source", "Piecewise",
            "WhiteSource", "BandSource", "SumSource"]
 
 
@@ -93,6 +93,13 @@ class WhiteSource(Source):
         return self.sigma * self.rng.standard_normal(m)
 
 
+def band_samples(h, cutoff_hz):
+    """The samples of the impulse response a band-limited source of this cutoff works with (its
+    scale, and about half as many for its warm-up): 20 / (2 h cutoff) + 1001. The memory it
+    needs is some 8 bytes times three of these (:func:`~multiscale_fmu.harness.cli.checks`)."""
+    return 20 * int(0.5 / h / cutoff_hz) + 1001
+
+
 class BandSource(Source):
     """``band_limited_noise`` chunk by chunk: the filter's state carried from chunk to chunk."""
 
@@ -105,7 +112,7 @@ class BandSource(Source):
         from scipy import signal as sps    # here: scipy.signal costs 50 MB and 1 s to import
 
         self.sos = sps.butter(order, cutoff_hz / nyquist, output="sos")
-        impulse = sps.sosfilt(self.sos, np.r_[1.0, np.zeros(20 * int(nyquist / cutoff_hz) + 1000)])
+        impulse = sps.sosfilt(self.sos, np.r_[1.0, np.zeros(band_samples(h, cutoff_hz) - 1)])
         self.scale = sigma / np.sqrt(np.sum(impulse ** 2))
         self.rng = _rng(seed, channel)
         self.zi = np.zeros((self.sos.shape[0], 2))

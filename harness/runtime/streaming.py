@@ -57,7 +57,7 @@ class _Step:
         if outside.size:
             j = outside[-1]
             if k[j] == self.k_hi - 1:
-                self.settle = math.nan
+                self.settle = math.inf
             elif j + 1 < len(z):
                 self.settle = float(tt[j + 1])
             else:
@@ -117,7 +117,7 @@ class _Load:
         if last is None:
             recovery = 0.0
         elif last == self.k_hi - 1:
-            recovery = math.nan
+            recovery = math.inf
         else:
             recovery = float(self.t0 + (last + 1) * self.h - self.t_load)
         return {"peak_deviation_m": self.peak, "iae_m_s": self.sum * dt, "recovery_time_s": recovery}

@@ -149,7 +149,7 @@ def deviation_figure(ctx, name, t, curves, d, title, ylabel, t_load, column="dev
 
 def fmt_ms(x):
     """A time in ms, or that it never settled."""
-    return "not settled in 1 s" if x is None or not math.isfinite(x) else f"{x * 1e3:.1f} ms"
+    return "not settled in the run" if x is None or not math.isfinite(x) else f"{x * 1e3:.1f} ms"
 
 
 def inf_if_missing(x):

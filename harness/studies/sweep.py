@@ -15,13 +15,14 @@ Each run is one task on a Dask cluster: a LocalCluster on this machine
 (``--scheduler ADDRESS``). A run computes exactly what ``step`` computes with
 the same parameters (:func:`run_one` builds the same Scenario and calls the
 same functions), and its row of ``DIR/runs.csv``: its parameters, the metrics
-of ``step``, a status (``ok``, ``unstable``, ``failed: <reason>``) and its wall
-time. Rows are appended as runs finish; a rerun into the same folder skips the
+of ``step``, a status (``ok``, or the findings of
+:mod:`~multiscale_fmu.harness.runtime.status`: ``unstable``, ``at stop``, ``saturated``,
+``not settled``, ``hit stop``; or ``failed: <reason>``) and its wall time. Rows are appended as runs finish; a rerun into the same folder skips the
 runs already there (by their key). A failed run is recorded, never fatal.
 
-``unstable``: an FMU refused a step because a state or the command became
-non-finite, or the tracked output is farther than half the step from the
-setpoint over the last 10 % of the run (diverging, or oscillating without end).
+``unstable`` also when an FMU refused a step because a state or the command became
+non-finite. Non-finite metrics are written as ``inf`` (a settling time that never came)
+and ``nan`` (none defined), never as empty cells, and the percentiles keep them.
 """
 
 import csv
@@ -64,14 +65,26 @@ class RunSpec:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
 
-def _value(base, text, where):
-    """``1.5`` or ``x0.9`` (relative to ``base``)."""
+def _value(base, text, where, kind="Real"):
+    """``1.5`` or ``x0.9`` (relative to ``base``) for a Real; a whole number for an Integer or
+    an Enumeration, ``true``/``false``/``1``/``0`` for a Boolean, as ``--param`` takes them."""
+    text = text.strip()
+    if kind in ("Integer", "Enumeration"):
+        try:
+            return int(text)
+        except ValueError:
+            raise ValueError(f"{where}: an {kind}: expected a whole number, got {text!r}") from None
+    if kind == "Boolean":
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{where}: a Boolean: expected true, false, 1 or 0, got {text!r}")
+        return text.lower() in ("true", "1")
     try:
-        if text.startswith("x"):
-            return float(base) * float(text[1:])
-        return float(text)
+        value = float(base) * float(text[1:]) if text.startswith("x") else float(text)
     except ValueError:
         raise ValueError(f"{where}: expected a number or xFACTOR, got {text!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: expected a finite value, got {text!r}")
+    return value
 
 
 def _with(scenario, params):
@@ -82,13 +95,21 @@ def _with(scenario, params):
     return out
 
 
-def grid_runs(scenario, modes, vary, starts):
+def grid_runs(scenario, modes, vary, starts, kinds=None):
     """The product of the ``vary`` lists ``{"controller.q_int": ["1e8", "x10"]}`` for each mode.
 
-    ``starts``: the parameters' start values by ``instance.name`` (for ``xFACTOR``).
+    ``starts``: the parameters' start values by ``instance.name`` (for ``xFACTOR``);
+    ``kinds``: their FMI types (default Real). A value given twice (``x1,1`` where the start
+    is 1) is refused: two rows with one key would be one run.
     """
     names = list(vary)
-    values = [[_value(starts[n], v, f"--vary {n}") for v in vary[n]] for n in names]
+    kinds = kinds or {}
+    values = [[_value(starts[n], v, f"--vary {n}", kinds.get(n, "Real")) for v in vary[n]]
+              for n in names]
+    for n, vs in zip(names, values):
+        twice = sorted({v for v in vs if vs.count(v) > 1})
+        if twice:
+            raise ValueError(f"--vary {n}: the value {twice[0]:g} is given twice ({','.join(vary[n])})")
     runs = []
     for mode in modes:
         for combo in itertools.product(*values) if names else [()]:
@@ -125,20 +146,18 @@ def robustness_runs(n=10_000, seed=0, flavour="python"):
     return monte_carlo_runs(scenario, list(MODES), spread, starts, n, seed)
 
 
-def _classify(result, sc):
-    """'ok' or 'unstable' (see the module docstring) for a finished run."""
-    y, r = result["loop.y"], result["loop.r"]
-    tail = max(1, len(y) // 10)
-    error = np.abs(y[-tail:] - r[-tail:])
-    if not np.all(np.isfinite(error)) or np.max(error) > 0.5 * abs(sc.amplitude):
-        return "unstable"
-    return "ok"
+def completed(row):
+    """A run that ended with a record to measure (not failed, not unstable): its metrics count
+    in the percentiles, a settling time that never came as ``inf`` (longer than the run)."""
+    status = str(row["status"])
+    return not status.startswith("failed") and "unstable" not in status
 
 
 def run_one(spec, fmu_dir):
     """One run, as ``step`` does it: its row (parameters, metrics, status, wall time)."""
     from ..runtime.master import RunError
-    from ..runtime.scenario import Scenario, simulate, window_metrics
+    from ..runtime.scenario import Scenario, segment_metrics, simulate, window_metrics
+    from ..runtime.status import run_status, status_text
 
     t0 = time.perf_counter()
     row = {"key": spec.key, "mode": spec.scenario.get("mode")}
@@ -153,8 +172,9 @@ def run_one(spec, fmu_dir):
             kw["noise"] = {int(k): v for k, v in kw["noise"].items()}
         sc = Scenario(**kw)
         result = simulate(sc, fmu_dir)
-        row.update(window_metrics(sc, result))
-        row["status"] = _classify(result, sc)
+        metrics = window_metrics(sc, result)
+        row.update(metrics)
+        row["status"] = status_text(run_status(sc, result, metrics, segment_metrics(sc, result)))
     except RunError as exc:
         text = str(exc)
         row["status"] = ("unstable" if "is not finite" in text else
@@ -212,8 +232,7 @@ class _Writer:
             self.writer.writeheader()
 
     def write(self, row):
-        clean = {k: ("" if isinstance(v, float) and not math.isfinite(v) else
-                     (f"{v:.17g}" if isinstance(v, float) else v)) for k, v in row.items()}
+        clean = {k: (f"{v:.17g}" if isinstance(v, float) else v) for k, v in row.items()}
         self.writer.writerow(clean)
         self.file.flush()
 
@@ -310,30 +329,56 @@ def _sigint_ignored():
 
 
 def percentiles(rows, metric, mode):
-    """(50, 90, 99, max) of a metric over a mode's stable runs, and the fraction unstable."""
+    """(50, 90, 99, max) of a metric over a mode's :func:`completed` runs, and the fraction
+    unstable. Each percentile is a value of a run (the inverted-CDF rule), so a settling time
+    that never came (``inf``) counts as longer than every other, never as missing."""
     mine = [r for r in rows if r["mode"] == mode]
-    values = np.array([r[metric] for r in mine if r["status"] == "ok"], dtype=float)
-    values = values[np.isfinite(values)]
-    unstable = sum(r["status"] == "unstable" for r in mine) / max(len(mine), 1)
+    values = np.array([r[metric] for r in mine if completed(r)], dtype=float)
+    values = values[~np.isnan(values)]
+    unstable = sum("unstable" in str(r["status"]) for r in mine) / max(len(mine), 1)
     if values.size == 0:
         return [float("nan")] * 4, unstable
-    return [float(np.percentile(values, q)) for q in (50, 90, 99)] + [float(values.max())], unstable
+    return [float(np.percentile(values, q, method="inverted_cdf")) for q in (50, 90, 99)] + \
+        [float(values.max())], unstable
+
+
+def status_counts(rows, mode):
+    """``{finding: runs}`` of a mode: ok, each finding of :mod:`.status`, failed."""
+    from ..runtime.status import FINDINGS
+
+    mine = [str(r["status"]) for r in rows if r["mode"] == mode]
+    counts = {"ok": sum(s == "ok" for s in mine)}
+    for finding in FINDINGS:
+        counts[finding] = sum(finding in s.split(", ") for s in mine)
+    counts["failed"] = sum(s.startswith("failed") for s in mine)
+    return counts
+
+
+def _ms(v):
+    return f"{v * 1e3:.1f}" if math.isfinite(v) else ("never" if v > 0 else "nan")
 
 
 def summary_table(rows):
-    """Markdown: per mode the runs, the fraction unstable, and percentiles of overshoot and settling."""
+    """Markdown: per mode the runs and their statuses, and percentiles of overshoot and settling
+    over the runs that completed (a run that never settled counts, as "never")."""
+    from ..runtime.status import FINDINGS
+
     modes = [m for m in ("conventional", "multiscale", "switching", "reset") if any(r["mode"] == m for r in rows)]
-    lines = ["| mode | runs | unstable | failed | overshoot % p50 / p90 / p99 / max | settling ms p50 / p90 / p99 / max |",
-             "|---|---|---|---|---|---|"]
+    heads = ["ok", *FINDINGS, "failed"]
+    lines = ["| mode | runs | " + " | ".join(heads) + " | overshoot % p50 / p90 / p99 / max | "
+             "settling ms p50 / p90 / p99 / max |",
+             "|---|---|" + "---|" * len(heads) + "---|---|"]
     for mode in modes:
         n = sum(r["mode"] == mode for r in rows)
-        failed = sum(r["mode"] == mode and r["status"].startswith("failed") for r in rows)
-        ov, unstable = percentiles(rows, "overshoot_pct", mode)
+        counts = status_counts(rows, mode)
+        ov, _ = percentiles(rows, "overshoot_pct", mode)
         st, _ = percentiles(rows, "settling_time_s", mode)
-        lines.append(f"| {mode} | {n} | {unstable * 100:.2f} % | {failed} | "
+        lines.append(f"| {mode} | {n} | " + " | ".join(str(counts[h]) for h in heads) + " | "
                      + " / ".join(f"{v:.2f}" for v in ov) + " | "
-                     + " / ".join(f"{v * 1e3:.1f}" for v in st) + " |")
-    return "\n".join(lines) + "\n"
+                     + " / ".join(_ms(v) for v in st) + " |")
+    return "\n".join(lines) + "\n\nStatuses: a run counts under each of its findings (one run can be " \
+        "at a stop and not settled); percentiles over the runs neither failed nor unstable; " \
+        "\"never\": a settling time longer than the run.\n"
 
 
 def figures(out, rows, varied, grid=None):
@@ -344,14 +389,18 @@ def figures(out, rows, varied, grid=None):
 
     out = Path(out)
     modes = [m for m in ("conventional", "multiscale", "switching", "reset") if any(r["mode"] == m for r in rows)]
-    ok = [r for r in rows if r["status"] == "ok"]
+    ok = [r for r in rows if completed(r)]
     for metric in METRICS:
         fig, ax = plt.subplots(figsize=(7, 4))
         for mode in modes:
             v = np.array([r[metric] for r in ok if r["mode"] == mode], dtype=float)
+            never = int(np.count_nonzero(np.isinf(v)))
             v = v[np.isfinite(v)]
+            label = f"{mode} ({v.size} runs" + (f"; {never} never, not drawn" if never else "") + ")"
             if v.size:
-                ax.hist(v, bins=40, histtype="step", lw=1.4, label=f"{mode} ({v.size} stable runs)")
+                ax.hist(v, bins=40, histtype="step", lw=1.4, label=label)
+            elif never:
+                ax.plot([], [], label=label)
         ax.set_xlabel(metric)
         ax.set_ylabel("runs")
         ax.set_title(f"{metric}: distribution over the sweep, per mode", fontsize=10)
@@ -366,14 +415,23 @@ def figures(out, rows, varied, grid=None):
             continue
         for metric in ("overshoot_pct", "settling_time_s"):
             fig, ax = plt.subplots(figsize=(7, 4))
-            for mode in modes:
+            tops = []
+            for i, mode in enumerate(modes):
                 pts = [(r[name], r[metric]) for r in ok if r["mode"] == mode and name in r]
                 if pts:
                     x, y = np.array(pts, dtype=float).T
-                    ax.plot(x, y, ".", ms=3, alpha=0.6, label=mode)
+                    ax.plot(x[np.isfinite(y)], y[np.isfinite(y)], ".", ms=3, alpha=0.6,
+                            color=f"C{i}", label=mode)
+                    tops.append((x[np.isinf(y)], f"C{i}", mode))
+            finite = [r[metric] for r in ok if math.isfinite(r[metric])]
+            top = max(finite, default=1.0)
+            for x, colour, mode in tops:       # never settled: a marker on the top edge
+                if x.size:
+                    ax.plot(x, np.full(x.size, top * 1.05 if top > 0 else 1.0), "^", ms=5,
+                            color=colour, label=f"{mode}: never ({x.size} runs)")
             ax.set_xlabel(name)
             ax.set_ylabel(metric)
-            ax.set_title(f"{metric} against {name} (stable runs)", fontsize=10)
+            ax.set_title(f"{metric} against {name} (runs neither failed nor unstable)", fontsize=10)
             ax.grid(True, alpha=0.3)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(fontsize=8, markerscale=3)
@@ -393,8 +451,8 @@ def figures(out, rows, varied, grid=None):
                 if r["mode"] != mode:
                     continue
                 iy, ix = ys.index(r[b]), xs.index(r[a])
-                S[iy, ix] = 1.0 if r["status"] == "ok" else 0.0
-                O[iy, ix] = r["overshoot_pct"] if r["status"] == "ok" else np.nan
+                S[iy, ix] = 1.0 if completed(r) else 0.0
+                O[iy, ix] = r["overshoot_pct"] if completed(r) else np.nan
                 cols["a"].append(r[a]); cols["b"].append(r[b]); cols["mode"].append(list(modes).index(mode))
                 cols["stable"].append(S[iy, ix]); cols["overshoot_pct"].append(O[iy, ix])
             ext = dict(origin="lower", aspect="auto")

@@ -14,7 +14,7 @@ MONTE_CARLO_PLANTS = 100
 
 
 def _monte_carlo(ctx):
-    from ..sweep import percentiles, read_runs, robustness_runs, run_one
+    from ..sweep import completed, percentiles, read_runs, robustness_runs, run_one
 
     if ctx.options.get("robustness_runs"):
         source = Path(ctx.options["robustness_runs"])
@@ -37,7 +37,7 @@ def _monte_carlo(ctx):
         failed = sum(str(r["status"]).startswith("failed") for r in mine)
         out["modes"][label] = {"runs": len(mine), "unstable_fraction": unstable, "failed": failed,
                                "overshoot_pct_p50_p90_p99_max": ov, "settling_s_p50_p90_p99_max": st}
-        ok = [r for r in mine if r["status"] == "ok"]
+        ok = [r for r in mine if completed(r)]
         o = np.array([r["overshoot_pct"] for r in ok], dtype=float)
         t = np.array([r["settling_time_s"] for r in ok], dtype=float) * 1e3
         cols[f"{label}.overshoot_pct"], cols[f"{label}.settling_ms"] = o, t
