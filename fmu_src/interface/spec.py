@@ -14,8 +14,11 @@ A spec file is JSON with the keys
 ``Q_track``               optional, mode 2's tracking weights (default ``Q`` with
                           its integral rows and columns scaled by 1e-2, i.e. the
                           integral weights divided by 1e4: the paper's 1e12 -> 1e8)
-``setpoint``              optional, the default experiment's setpoint of each
-                          tracked output (default 1 each; written into the SSP)
+``setpoint``              the default experiment's setpoint of each tracked output
+                          (written into the SSP archive's experiment); optional
+                          where the output's ``travel`` is finite: default
+                          :data:`SETPOINT_FRACTION` of it (1 mm for the 2.5-mm
+                          stage, the paper's step); required otherwise
 ``u_max``                 optional, the actuators' limit of each input (+-u_max;
                           default infinite: no limit), for controller and plant
 ``travel``                optional, the travel of each tracked output: hard stops
@@ -67,7 +70,7 @@ from ..control.law import MODE_TABLE
 from .rules import MAX_DELAY
 
 __all__ = ["SpecError", "Spec", "load_spec", "builtin_spec", "Var", "Interface", "NAMED_UNITS",
-           "SPEC_DIR", "CONTROLLER_KEYS", "PLANT_KEYS", "loop_connections"]
+           "SPEC_DIR", "CONTROLLER_KEYS", "PLANT_KEYS", "loop_connections", "SETPOINT_FRACTION"]
 
 SPEC_DIR = Path(__file__).resolve().parent / "specs"
 
@@ -102,6 +105,10 @@ PLANT_KEYS = {"A": 2, "B": 2, "x0": 1, "u": 1, "d": 1, "n": 1, "y": 1, "x": 1,
               "force_model": 0, "gap": 1, "F_bias": 1, "G": 2}
 #: Default travel (hard stops at +-2.5 mm: the paper's 5 x 5 mm stage) of an output in m.
 TRAVEL_M = 2.5e-3
+#: Default setpoint of a spec's experiment (its SSP archive): this fraction of each tracked
+#: output's travel (the paper's 1-mm step on its 2.5-mm stage), well inside the stops and
+#: large enough to show the transient above the sensor noise.
+SETPOINT_FRACTION = 0.4
 
 #: Defaults of modes 2 and 3 (Sec. III of the paper).
 SWITCHING_DEFAULTS = {"switch_time": 0.03, "ramp_time": 0.02, "reset_band": 0.02}
@@ -240,7 +247,6 @@ def load_spec(source):
         scale = np.r_[np.ones(n), np.full(p, 1.0 / math.sqrt(TRACK_INTEGRAL_DIVISOR))]
         Q_track = Q * np.outer(scale, scale)
     x0 = _matrix(where, "x0", [raw.get("x0", [0.0] * n)], (1, n))[0]
-    setpoint = _matrix(where, "setpoint", [raw.get("setpoint", [1.0] * p)], (1, p))[0]
     scalars = {}
     for key in ("Ts",) + tuple(SWITCHING_DEFAULTS):
         value = raw.get(key, SWITCHING_DEFAULTS.get(key))
@@ -283,6 +289,14 @@ def load_spec(source):
 
     u_max = limits("u_max", r, [None] * r)
     travel = limits("travel", p, [TRAVEL_M if u == "m" else None for u in output_units])
+    if "setpoint" not in raw:
+        free = [i for i in range(p) if not math.isfinite(travel[i])]
+        if free:
+            raise SpecError(f"{where}: setpoint: required, since tracked output {free[0] + 1} "
+                            f"({output_names[free[0]]}) has no finite travel to scale a default "
+                            f"from (the default: {SETPOINT_FRACTION:g} of each output's travel)")
+    setpoint = _matrix(where, "setpoint", [raw.get("setpoint", list(SETPOINT_FRACTION * travel))],
+                       (1, p))[0]
     # the electromagnetic force law (force_model = 1): per actuator the nominal gap, the bias
     # force and the row of the state that is its gap change; by default the tracked output of
     # the same index, and the bias that makes the law's stiffness the one in A (see plant.py)
