@@ -142,16 +142,36 @@ def control_gains(params):
     return np.asarray(K).ravel()
 
 
-@pytest.mark.skipif(shutil.which("cmake") is None, reason="fmpy's build helper needs cmake")
+def _fmpy_build(folder, build_dir):
+    """fmpy's own build of an extracted FMU's sources into its binaries/linux64/: fmpy.build
+    (CMake) from fmpy 0.3.26 on; before it, fmpy.util.compile_dll (gcc on the sources that
+    the modelDescription's SourceFiles name), for pyproject.toml's lower bound fmpy 0.3.20."""
+    try:
+        from fmpy.build import build_platform_binary
+    except ImportError:
+        from fmpy.util import compile_dll
+        binary = compile_dll(read_model_description(str(folder)), sources_dir=str(folder / "sources"),
+                             target_platform="linux64")
+        shutil.copy(binary, folder / "binaries" / "linux64")
+    else:
+        build_platform_binary(str(folder), build_dir=str(build_dir))
+
+
+def _fmpy_needs_cmake():
+    import importlib.util
+    return importlib.util.find_spec("fmpy.build") is not None
+
+
+@pytest.mark.skipif(_fmpy_needs_cmake() and shutil.which("cmake") is None,
+                    reason="fmpy's build helper needs cmake")
 def test_fmpy_rebuilds_the_native_fmu_from_its_sources(fmu_dir, tmp_path):
-    from fmpy.build import build_platform_binary
     for name in NAMES:
         folder = tmp_path / name
         with zipfile.ZipFile(fmu_dir / f"{name}Native.fmu") as z:
             z.extractall(folder)
         (folder / f"binaries/linux64/{name}Native.so").unlink()
         (tmp_path / f"build_{name}").mkdir()
-        build_platform_binary(str(folder), build_dir=str(tmp_path / f"build_{name}"))
+        _fmpy_build(folder, tmp_path / f"build_{name}")
         assert (folder / f"binaries/linux64/{name}Native.so").is_file()
         start = {"r": 1e-3} if name == "MultiscaleController" else {"u": 1.0}
         rebuilt = simulate_fmu(str(folder), stop_time=0.01, step_size=2e-4, output_interval=2e-4,

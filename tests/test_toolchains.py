@@ -19,6 +19,20 @@ def rel_err(a, b):
     return np.max(np.abs(np.asarray(a) - np.asarray(b))) / np.max(np.abs(b))
 
 
+def signal_err(theirs, ours, key):
+    """max |theirs - ours| of a signal over its scale: its own largest value, except for the
+    integral xi of the multiscale law, which stays at zero (eq. 18) but for rounding (~1e-20
+    m s here), and rounding is no scale. Each sample adds Ts (y - y_m) to xi, and y - y_m is
+    the position's rounding, at most c eps max|x_pos| (c the operations of one sample, a few
+    tens); over the run's t_end / Ts samples that sums to c eps t_end max|x_pos|, so xi's scale
+    is t_end max|x_pos| (or max|xi| where larger). A tolerance of 1e-12 on it leaves c < 4500
+    for two runs that round differently (another process, another BLAS kernel)."""
+    scale = np.max(np.abs(ours[key]))
+    if key == "controller.xi":
+        scale = max(scale, ours["time"][-1] * np.max(np.abs(ours["plant.x_pos"])))
+    return np.max(np.abs(np.asarray(theirs[key]) - np.asarray(ours[key]))) / scale
+
+
 @pytest.fixture(scope="module")
 def libcosim_api(fmu_dir):
     pytest.importorskip("libcosimpy")
@@ -33,7 +47,7 @@ def test_libcosim_equals_the_harness_in_jacobi_order(fmu_dir, libcosim_api):
     assert lc["time"][1] == pytest.approx(2e-4, abs=1e-15)          # integer nanoseconds
     for key in SIGNALS:
         # libcosim's sample of step s (t_s) is our row s
-        assert rel_err(lc[key], ours[key]) < 1e-9, key
+        assert signal_err(lc, ours, key) < 1e-9, key
     assert lc["plant.x_pos"][-1] == pytest.approx(1e-3, rel=1e-6)
 
 
@@ -70,8 +84,8 @@ def test_ssp_runs_the_same_in_libcosim_and_in_the_harness(fmu_dir, libcosim_api)
     ours = run_ssp(fmu_dir / "MultiscaleLoop.ssp", order="jacobi")
     assert len(ours.table) == 1501
     for key in SIGNALS:
-        assert rel_err(lc_ssp[key], libcosim_api[key]) < 1e-12, key
-        assert rel_err(lc_ssp[key], ours[key]) < 1e-9, key
+        assert signal_err(lc_ssp, libcosim_api, key) < 1e-12, key
+        assert signal_err(lc_ssp, ours, key) < 1e-9, key
 
 
 def test_fmpy_ssp_loads_our_archive(fmu_dir):
@@ -114,7 +128,7 @@ def test_every_host_returns_the_same_rows_for_the_same_scenario(fmu_dir, flavour
         assert len(theirs.table) == len(ours.table) == 501 and theirs.order == order
         assert np.array_equal(theirs["time"], ours["time"])
         for key in SIGNALS:
-            assert rel_err(theirs[key], ours[key]) < 1e-12, (host, key)
+            assert signal_err(theirs, ours, key) < 1e-12, (host, key)
     with pytest.raises(ValueError, match="cannot take the scenario's loads"):
         run_in("c", Scenario(loads=[(0.05, 0.1)]), fmu_dir)
     with pytest.raises(ValueError, match="cannot take the scenario's order"):

@@ -522,6 +522,7 @@ import time  # noqa: E402
 import zipfile  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
+from xml.etree import ElementTree  # noqa: E402
 
 
 # ---------------------------------------------------------------------------------------------
@@ -560,6 +561,10 @@ class FmuInfo:
         md = read_model_description(str(path))
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
+            # The log categories from the XML itself: fmpy's ModelDescription has them only
+            # from fmpy 0.3.28 on, and pyproject.toml allows fmpy 0.3.20.
+            root = ElementTree.fromstring(z.read("modelDescription.xml"))
+        categories = [c.get("name") for c in root.iterfind("LogCategories/Category")]
         flavour = "python" if "binaries/linux64/libpythonfmu-export.so" in names else "native"
         variables = []
         for v in md.modelVariables:
@@ -584,7 +589,7 @@ class FmuInfo:
         else:
             kind = "generic"
         return cls(path, path.stem, md.coSimulation.modelIdentifier, md.guid, flavour, kind,
-                   variables, by_key, by_name, deps, [c.name for c in (md.logCategories or [])])
+                   variables, by_key, by_name, deps, categories)
 
     def of(self, causality, type_=None):
         return [v for v in self.variables if v.causality == causality and (type_ is None or v.type == type_)]
