@@ -24,6 +24,13 @@ A spec file is JSON with the keys
 ``travel``                optional, the travel of each tracked output: hard stops
                           at +-travel (default 2.5e-3 for an output in m, the
                           paper's 5 x 5 mm stage, else infinite)
+``stops``                 optional, more travel stops of the plant beyond the
+                          tracked outputs' (an untracked mass, a gap): a list of
+                          ``{"state": j, "travel": t}`` (a stop on state j,
+                          1-based: the unit row e_j) or ``{"row": [n numbers],
+                          "travel": t}`` (on the output ``row . x``); ``t`` > 0,
+                          or null: none. They follow the tracked ones: the
+                          plant's ``travel[p+k]`` and ``P[p+k,j]``
 ``gap``, ``F_bias``       optional, per input, the electromagnet pair of the plant's
                           ``force_model`` 1: nominal air gap (default 5e-3 m) and bias
                           force (default: the one whose negative stiffness
@@ -150,6 +157,9 @@ class Spec:
     gap: np.ndarray = None
     F_bias: np.ndarray = None
     G: np.ndarray = None
+    #: the plant's stops beyond the tracked outputs': rows (m, n) and travels (m,)
+    stop_rows: np.ndarray = None
+    stop_travel: np.ndarray = None
 
     @property
     def n(self):
@@ -212,7 +222,8 @@ def load_spec(source):
             raise SpecError(f"{where}: expected a JSON object")
     known = {"name", "description", "A", "B", "Cp", "Q", "R", "Ts", "x0", "Q_track", "setpoint",
              "state_names", "input_names", "output_names", "state_units", "input_units",
-             "output_units", "units", "u_max", "travel", "gap", "F_bias", "G"} | set(SWITCHING_DEFAULTS)
+             "output_units", "units", "u_max", "travel", "gap", "F_bias", "G",
+             "stops"} | set(SWITCHING_DEFAULTS)
     unknown = sorted(set(raw) - known)
     if unknown:
         raise SpecError(f"{where}: unknown key(s) {', '.join(unknown)}")
@@ -297,6 +308,7 @@ def load_spec(source):
                             f"from (the default: {SETPOINT_FRACTION:g} of each output's travel)")
     setpoint = _matrix(where, "setpoint", [raw.get("setpoint", list(SETPOINT_FRACTION * travel))],
                        (1, p))[0]
+    stop_rows, stop_travel = _stops(where, raw.get("stops", []), n)
     # the electromagnetic force law (force_model = 1): per actuator the nominal gap, the bias
     # force and the row of the state that is its gap change; by default the tracked output of
     # the same index, and the bias that makes the law's stiffness the one in A (see plant.py)
@@ -315,7 +327,39 @@ def load_spec(source):
                 input_names=input_names, output_names=output_names, state_units=state_units,
                 input_units=input_units, output_units=output_units, units=units,
                 description=str(raw.get("description", f"LTI plant {name}")), u_max=u_max,
-                travel=travel, gap=gap, F_bias=F_bias, G=G)
+                travel=travel, gap=gap, F_bias=F_bias, G=G, stop_rows=stop_rows,
+                stop_travel=stop_travel)
+
+
+def _stops(where, value, n):
+    """The ``stops`` key: rows (m, n) and travels (m,) of the plant's further stops."""
+    if not isinstance(value, list):
+        raise SpecError(f"{where}: stops: expected a list of {{\"state\": j, \"travel\": t}} or "
+                        f"{{\"row\": [...], \"travel\": t}}")
+    rows, travels = [], []
+    for k, stop in enumerate(value):
+        at = f"{where}: stops[{k}]"
+        if not isinstance(stop, dict) or "travel" not in stop or len(set(stop) & {"state", "row"}) != 1 \
+                or set(stop) - {"state", "row", "travel"}:
+            raise SpecError(f"{at}: expected \"travel\" and one of \"state\" (1..{n}) or \"row\" "
+                            f"({n} numbers)")
+        if "state" in stop:
+            j = stop["state"]
+            if isinstance(j, bool) or not isinstance(j, int) or not 1 <= j <= n:
+                raise SpecError(f"{at}: state: expected a state number in 1..{n}, got {j!r}")
+            row = np.zeros(n)
+            row[j - 1] = 1.0
+        else:
+            row = _matrix(at, "row", [stop["row"]], (1, n))[0]
+            if not np.any(row):
+                raise SpecError(f"{at}: row: must not be all zero")
+        t = stop["travel"]
+        t = math.inf if t is None else t
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not t > 0:
+            raise SpecError(f"{at}: travel: expected a number > 0 (null: no stop), got {t!r}")
+        rows.append(row)
+        travels.append(float(t))
+    return np.array(rows).reshape(len(rows), n), np.array(travels, dtype=float)
 
 
 def _bias_default(A, B, G, gap):
@@ -459,13 +503,21 @@ class Interface:
         return None if vr is None else self.variables[vr].name
 
 
+def _extra(spec):
+    """The spec's further stops (rows, travels); none for a Spec made without them."""
+    if spec.stop_rows is None:
+        return np.zeros((0, spec.n)), np.zeros(0)
+    return spec.stop_rows, spec.stop_travel
+
+
 def _problem_base(spec, kind):
     n, r, p = spec.n, spec.r, spec.p
     if kind == "plant":
         return {"A": spec.A.copy(), "B": spec.B.copy(), "x0": spec.x0.copy(),
                 "u": np.zeros(r), "d": np.zeros(r), "n": np.zeros(n), "y": np.zeros(n),
-                "x": np.zeros(n), "u_max": spec.u_max.copy(), "travel": spec.travel.copy(),
-                "P": spec.Cp.copy(), "res": np.zeros(n), "delay": 0, "at_stop": 0,
+                "x": np.zeros(n), "u_max": spec.u_max.copy(),
+                "travel": np.r_[spec.travel, _extra(spec)[1]],
+                "P": np.vstack([spec.Cp, _extra(spec)[0]]), "res": np.zeros(n), "delay": 0, "at_stop": 0,
                 "force_model": 0, "gap": spec.gap.copy(), "F_bias": spec.F_bias.copy(),
                 "G": spec.G.copy()}
     return {"A": spec.A.copy(), "B": spec.B.copy(), "Cp": spec.Cp.copy(), "Q": spec.Q.copy(),
@@ -645,6 +697,8 @@ def _check_scalar_spec(spec):
     if (spec.n, spec.r, spec.p) != (2, 1, 1):
         raise SpecError(f"spec {spec.name}: the scalar interface needs 2 states, 1 input and "
                         f"1 tracked output, got {spec.n}, {spec.r}, {spec.p}")
+    if len(_extra(spec)[0]):
+        raise SpecError(f"spec {spec.name}: the scalar interface has no further stops (stops)")
 
 
 def _model_parameters(spec, whose):
@@ -746,10 +800,22 @@ def _realism(spec, unit, su, iu, structured):
                   "dead (an inelastic contact, its velocity set to zero) and stays while pushed "
                   "into the stop; > 0, INF: no stops", float(spec.travel[i]), ("travel", i))
              for i in range(p)]
+    extra, extra_travel = _extra(spec)
+    # a further stop's unit: its state's, for a row on one state; else that of the state with
+    # the largest coefficient (a row's output is in the unit of its terms)
+    eu = [su[int(np.argmax(np.abs(row)))] for row in extra]
+    rows += [_par(name("travel", p + k), unit(eu[k]), f"Travel of stopped output {p + k + 1} "
+                  f"(the spec's stops[{k}]: sum of P[{p + k + 1},j] x[j]): hard stops at +-travel, as "
+                  "for the tracked outputs; > 0, INF: no stops", float(extra_travel[k]),
+                  ("travel", p + k)) for k in range(len(extra))]
     if structured:
         rows += [_par(name("P", i, j), unit(_combine((ou[i], 1), (su[j], -1))),
                       f"Stopped output {i + 1} = sum of P[{i + 1},j] x[j] (the tracked output)",
                       float(spec.Cp[i, j]), ("P", i, j)) for i in range(p) for j in range(n)]
+        rows += [_par(name("P", p + k, j), unit(_combine((eu[k], 1), (su[j], -1))),
+                      f"Stopped output {p + k + 1} = sum of P[{p + k + 1},j] x[j] (the spec's "
+                      f"stops[{k}])", float(extra[k, j]), ("P", p + k, j))
+                 for k in range(len(extra)) for j in range(n)]
     rows += [_par(name("res", j), unit(su[j]), f"Sensor resolution of measured state {j + 1}: "
                   "y is rounded to a multiple of it, >= 0; 0: off (default)", 0.0, ("res", j))
              for j in range(n)]
