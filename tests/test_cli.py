@@ -53,6 +53,32 @@ def run(capsys, argv):
     (["ssp", "{tmp}/truncated.ssp"], "argument file: .*not an SSP archive"),
     (["bench", "--repeat", "0"], "argument --repeat: must be >= 1"),
     (["claims", "--load", "0.2@0.5", "--out", "{tmp}/o"], r"argument --load: the time must lie in \(0, 0.3\)"),
+    # one value, one source: an option and a --param, a --param twice, a driven input
+    (STEP + ["--out", "{tmp}/o", "--q-int", "1e8", "--param", "controller.q_int=1e14"],
+     "controller.q_int and --q-int both set"),
+    (STEP + ["--out", "{tmp}/o", "--param", "controller.mode=0"], "controller.mode and --mode both set"),
+    (STEP + ["--out", "{tmp}/o", "--param", "plant.b2=1", "--param", "plant.b2=2"],
+     r"plant.b2 given twice \(plant.b2=1 and plant.b2=2\)"),
+    (STEP + ["--out", "{tmp}/o", "--param", "plant.d=1"], "plant.d is an input the scenario drives"),
+    (STEP + ["--out", "{tmp}/o", "--param", "controller.y_pos=1"], "controller.y_pos is an input the"),
+    (["demo", "--out", "{tmp}/o", "--param", "controller.mode=0"], "the demo runs the multiscale"),
+    (STEP + ["--random-load", "1@1e-9", "--out", "{tmp}/o"],
+     "argument --random-load: a cutoff of 1e-09 Hz needs a filter response of 5e\\+13 samples"),
+    # sweep: typed and distinct grid values, one source per parameter, a scheduler that answers
+    (["sweep", "--vary", "controller.anti_windup=0,1.5", "--out", "{tmp}/o"],
+     "--vary controller.anti_windup: an Integer: expected a whole number, got '1.5'"),
+    (["sweep", "--vary", "plant.a21=x1,5477.53", "--out", "{tmp}/o"], "the value 5477.53 is given twice"),
+    (["sweep", "--vary", "controller.mode=0,3", "--out", "{tmp}/o"], "the modes of a sweep are chosen by --mode"),
+    (["sweep", "--vary", "plant.b2=1,2", "--param", "plant.b2=2", "--out", "{tmp}/o"],
+     "plant.b2 is also set by --param"),
+    (["sweep", "--vary", "plant.b2=1", "--vary", "plant.b2=2", "--out", "{tmp}/o"], "plant.b2 given twice"),
+    (["sweep", "--vary", "controller.q_int=1,2", "--q-int", "1e8", "--out", "{tmp}/o"],
+     "controller.q_int and --q-int both set"),
+    (["sweep", "--monte-carlo", "3", "--spread", "controller.anti_windup=10%", "--out", "{tmp}/o"],
+     "only Real parameters can be spread"),
+    (["sweep", "--scheduler", "foo", "--out", "{tmp}/o"], "argument --scheduler: expected tcp://HOST:PORT"),
+    (["sweep", "--scheduler", "tcp://127.0.0.1:9", "--out", "{tmp}/o"],
+     "no Dask scheduler answers at tcp://127.0.0.1:9 within 5 s"),
 ])
 def test_a_bad_argument_is_refused_in_one_line(capsys, fmu_dir, tmp_path, argv, says):
     import re
@@ -145,12 +171,24 @@ def test_a_run_replaces_its_folder_and_a_failed_run_is_marked_partial(capsys, fm
     assert not (out / "response.png").exists()
 
 
-def test_paper_only_writes_only_its_own_figures(capsys, fmu_dir, tmp_path):
+def test_paper_only_updates_its_part_of_the_report(capsys, fmu_dir, tmp_path):
+    """``paper --only`` reruns its experiments and keeps the others of the folder's report (a
+    report made by the same flavour); a run of another flavour replaces the folder whole."""
     out = tmp_path / "paper"
     assert run(capsys, ["--fmus", fmu_dir, "paper", "--only", "fig5", "fig6", "--out", out])[0] == 0
-    assert run(capsys, ["--fmus", fmu_dir, "paper", "--only", "fig5", "--out", out])[0] == 0
+    fig6 = (out / "fig6.png").stat().st_mtime_ns
+    status, said, _ = run(capsys, ["--fmus", fmu_dir, "paper", "--only", "fig5", "--out", out])
+    assert status == 0 and "the other experiments of its report are kept" in said
     report = (out / "report.md").read_text()
-    assert "fig5.png" in report and "fig6.png" not in report and not (out / "fig6.png").exists()
+    assert "fig5.png" in report and "fig6.png" in report and (out / "fig6.png").stat().st_mtime_ns == fig6
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"fig5", "fig6"} <= set(summary)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["experiments"] == ["fig5"] and manifest["kept"]["experiments"] == ["fig6"]
+    assert manifest["status"] == "ok" and manifest["flavour"] == "python"
+    assert run(capsys, ["--fmus", fmu_dir, "--flavour", "native", "paper", "--only", "fig5",
+                        "--out", out])[0] == 0
+    assert not (out / "fig6.png").exists() and "fig6" not in json.loads((out / "summary.json").read_text())
 
 
 def test_version(capsys):

@@ -18,7 +18,7 @@ def run(args):
     from ..hosts.crosscheck import write_cross_check
 
     check_out(args.out)
-    with output_folder(args.out) as out:
+    with output_folder(args.out, manifest=args.manifest) as out:
         written = write_cross_check(args.fmus, out)
     for model in written:
         print(f"{model}: {args.out}")

@@ -4,7 +4,7 @@ three claims on any controller/plant pair."""
 import os
 from pathlib import Path
 
-from ..runtime.files import output_folder
+from ..runtime.files import output_folder, read_json
 from .checks import check_out, fmus
 from .options import UsageError, count, number, value_at
 from .record import add_record_option
@@ -49,16 +49,46 @@ def run_paper(args):
         raise UsageError(f"argument --robustness-runs: {args.robustness_runs} is not a file (the "
                          "runs.csv of sweep --preset robustness)")
     check_out(args.out)
-    print(f"reproducing the paper into {args.out}")
-    with output_folder(args.out) as out:
+    previous = earlier_summary(Path(args.out), args.flavour) if args.only else None
+    print(f"reproducing the paper into {args.out}"
+          + (f" (updating {', '.join(args.only)}; the other experiments of its report are kept)"
+             if previous else ""))
+    args.manifest.update(flavour=args.flavour, experiments=list(args.only or EXPERIMENTS))
+    if previous:
+        earlier = read_json(Path(args.out) / "manifest.json")
+        args.manifest.update(kept={"experiments": [n for n in previous if n in EXPERIMENTS
+                                                   and n not in args.only],
+                                   "from": {k: earlier.get(k) for k in ("argv", "started", "ended",
+                                                                        "version")}})
+    with output_folder(args.out, keep=previous is not None, manifest=args.manifest) as out:
         summary = run_paper(args.fmus, out, only=args.only, flavour=args.flavour,
                             options={"monte_carlo": args.monte_carlo,
-                                     "robustness_runs": args.robustness_runs})
+                                     "robustness_runs": args.robustness_runs},
+                            previous=previous, manifest=args.manifest,
+                            progress=lambda line: print(line, flush=True))
     for where, claim, paper, ours, verdict in claim_rows(summary, EXPERIMENTS):
         print(f"- {where}: {claim}\n    paper: {paper}\n    ours:  {ours}\n    -> {verdict}")
     print(f"wrote {args.out}/report.md, summary.json and a PNG + CSV per experiment")
     args.record_extra = report_text(summary, EXPERIMENTS, NOTES)    # its tables say it all
     args.record_output = False
+
+
+def earlier_summary(out, flavour):
+    """The summary.json of an earlier, complete ``paper`` run in ``out`` with the same flavour
+    (its manifest says so), or None: then the folder is replaced as a whole."""
+    from ..runtime.files import MARKER, PARTIAL
+
+    summary, manifest = out / "summary.json", out / "manifest.json"
+    if not (summary.is_file() and manifest.is_file() and (out / MARKER).is_file()) or \
+            (out / PARTIAL).exists():
+        return None
+    try:
+        made = read_json(manifest)
+        if made.get("command") != "paper" or made.get("flavour") != flavour:
+            return None
+        return read_json(summary)
+    except (ValueError, OSError):
+        return None
 
 
 def run_claims(args):
@@ -75,7 +105,7 @@ def run_claims(args):
     if args.amplitude == 0:
         raise UsageError("argument --amplitude: must not be 0")
     check_out(args.out)
-    with output_folder(args.out) as out:
+    with output_folder(args.out, manifest=args.manifest) as out:
         summary = pair_claims(args.fmus, out, pair=args.pair, flavour=args.flavour,
                               channel=args.channel, amplitude=args.amplitude,
                               duration=args.duration, load=args.load)

@@ -39,7 +39,7 @@ def run(args):
                          progress=True)
     except RunError as exc:
         if args.out:
-            with output_folder(args.out) as out:
+            with output_folder(args.out, manifest=args.manifest) as out:
                 write_table(out / "result.csv", exc.partial.table)
                 raise                          # the folder is marked partial, with the reason
         raise
@@ -48,6 +48,6 @@ def run(args):
     for name in result.columns[1:]:
         print(f"  {name:<24} {last[name]: .9g}")
     if args.out:
-        with output_folder(args.out) as out:
+        with output_folder(args.out, manifest=args.manifest) as out:
             write_table(out / "result.csv", result.table)
         print(f"wrote {args.out}/result.csv")

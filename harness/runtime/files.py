@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["compile_c", "write_columns", "write_table", "write_json", "json_safe", "check_output_folder",
+__all__ = ["compile_c", "write_columns", "write_table", "write_json", "json_safe", "read_json", "check_output_folder",
            "output_folder", "naming", "MARKER", "PARTIAL"]
 
 
@@ -65,6 +65,19 @@ def write_json(path, data):
     settling time that never came is ``"inf"``, a rise that never happened ``"nan"``)."""
     with naming(path):
         Path(path).write_text(json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n")
+
+
+def read_json(path):
+    """JSON as :func:`write_json` writes it: the strings "inf", "-inf" and "nan" as floats."""
+    def back(value):
+        if isinstance(value, dict):
+            return {k: back(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [back(v) for v in value]
+        if value in ("inf", "-inf", "nan"):
+            return float(value)
+        return value
+    return back(json.loads(Path(path).read_text()))
 
 
 MARKER = ".multiscale-fmu-output"

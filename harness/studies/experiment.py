@@ -15,9 +15,20 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from ..runtime.files import write_columns
-from ..runtime.scenario import Scenario, simulate
+from ..runtime.manifest import run_label
+from ..runtime.scenario import (LABELS, MODES, Scenario, scenario_paths, segment_metrics, simulate,
+                                window_metrics)
+from ..runtime.status import run_status, status_text
 
-__all__ = ["Claim", "Experiment", "Context"]
+__all__ = ["Claim", "Experiment", "Context", "record"]
+
+
+def record(manifest, sc, result, fmu_dir):
+    """Add a finished run to ``manifest``: its label from the values it ran with, its status."""
+    metrics = window_metrics(sc, result)
+    status = status_text(run_status(sc, result, metrics, segment_metrics(sc, result)))
+    label = run_label({v: LABELS[k] for k, v in MODES.items()}, result.parameters, bool(sc.pair))
+    manifest.add_run(label, sc, scenario_paths(sc, fmu_dir), result.parameters, status)
 
 
 @dataclass(frozen=True)
@@ -85,12 +96,15 @@ class Context:
     design: object
     options: dict = field(default_factory=dict)
     cache: dict = field(default_factory=dict, repr=False)
+    manifest: object = None          # a Manifest: every distinct run is recorded in it
 
     def sim(self, **scenario):
         sc = Scenario(flavour=self.flavour, **scenario)
         key = repr(sc)
         if key not in self.cache:
             self.cache[key] = simulate(sc, self.fmus)
+            if self.manifest is not None:
+                record(self.manifest, sc, self.cache[key], self.fmus)
         return self.cache[key]
 
     def save(self, fig, name, columns, **layout):

@@ -32,29 +32,33 @@ def _table(*groups):
 EXPERIMENTS = _table(paper.EXPERIMENTS, beyond.EXPERIMENTS)
 
 
-def context(fmu_dir, out, flavour="python", options=None):
+def context(fmu_dir, out, flavour="python", options=None, manifest=None):
     """What the experiments share: the FMU folder and flavour, the output folder, the design,
-    and the options of experiments (``monte_carlo``: plants per mode, ``robustness_runs``)."""
+    and the options of experiments (``monte_carlo``: plants per mode, ``robustness_runs``);
+    ``manifest``: records every run."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = fmu_paths(fmu_dir, flavour)
     return Context(fmus=fmu_dir, flavour=flavour, out=out, design=read_design(paths["controller"]),
-                   options=dict(options or {}))
+                   options=dict(options or {}), manifest=manifest)
 
 
-def run_paper(fmu_dir, out, only=None, progress=print, flavour="python", experiments=None, options=None):
+def run_paper(fmu_dir, out, only=None, progress=print, flavour="python", experiments=None,
+              options=None, previous=None, manifest=None):
     """Run the experiments (all, or the names in ``only``); write summary.json and report.md.
 
     ``experiments``: the name -> :class:`Experiment` table to run (default :data:`EXPERIMENTS`);
-    ``options``: see :func:`context`.
+    ``options``: see :func:`context`; ``previous``: the summary of an earlier run in the same
+    folder, whose experiments not run now are kept (``paper --only`` updates its part of a
+    report); ``progress``: given one line as each experiment starts.
     """
     experiments = EXPERIMENTS if experiments is None else experiments
-    ctx = context(fmu_dir, out, flavour, options)
-    summary = {}
-    for name, exp in experiments.items():
-        if only and name not in only:
-            continue
-        progress(f"  {name}: {exp.title}.")
+    ctx = context(fmu_dir, out, flavour, options, manifest)
+    summary = {name: value for name, value in (previous or {}).items() if name in experiments}
+    chosen = [name for name in experiments if not only or name in only]
+    for i, name in enumerate(chosen):
+        exp = experiments[name]
+        progress(f"  [{i + 1}/{len(chosen)}] {name}: {exp.title}.")
         summary[name] = exp.run(ctx)
     for name, exp in experiments.items():
         if name in summary and exp.publish is not None:
