@@ -170,9 +170,16 @@ def fuzz(fmus, n, seed=0, timeout=10.0, batch=10, jobs=2, max_calls=40, workdir=
         return fmu.name, fuzz_fmu(fmu, seqs, timeout, batch, workdir)
 
     reports = {fmu.name: Report(fmu.name) for fmu in fmus}
+    from multiscale_fmu.harness.runtime.progress import Progress
+
+    total = sum(len(seqs) for _, seqs in tasks)
+    bar, done = Progress("fuzz", total, "sequences"), 0
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        for name, rep in pool.map(work, tasks):
+        for (name, rep), (_, seqs) in zip(pool.map(work, tasks), tasks):
             reports[name].merge(rep)
+            done += len(seqs)
+            bar(done)
+    bar.close()
     for rep in reports.values():
         rep.mismatches.sort(key=lambda m: (m.seq[1], m.call))
     return [reports[f.name] for f in fmus]
