@@ -374,7 +374,7 @@ def test_the_compiled_rk4_is_the_readable_one_bit_for_bit():
                         plant._rk4_compiled(x, u, d, h / m, m)
                     assert (got.value.index, got.value.ratio) == (exc.index, exc.ratio)
                     continue
-                assert plant._rk4_compiled(x, u, d, h / m, m) == want
+                assert plant._rk4_compiled(x, u, d, h / m, m) == (want, False)   # (no stops)
         x = [1.2 * gap[0]] + [0.0] * (n - 1)                  # beyond the first gap
         with pytest.raises(GapClosed) as got:
             plant._rk4_compiled(x, [0.0] * r, [0.0] * r, 2e-4, 1)
