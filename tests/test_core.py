@@ -5,6 +5,7 @@ import math
 import control as ct
 import numpy as np
 import pytest
+import scipy.linalg
 
 import oracle
 from multiscale_fmu.control import (CONVENTIONAL, MULTISCALE, DesignError, DimensionError,
@@ -13,6 +14,7 @@ from multiscale_fmu.interface import CONTROLLER, PLANT, build_controller, build_
 
 A, B, CP, TS = oracle.A, oracle.B, oracle.CP, oracle.TS
 Q = [2e6, 1e3, 1e12]
+EPS = np.finfo(float).eps
 
 
 def rel_err(a, b):
@@ -33,8 +35,18 @@ def test_gains_match_python_control_lqr(q_int):
 def test_feedforward_is_the_equilibrium():
     Nx, Nu = feedforward(A, B, CP)
     r = 1e-3
-    assert np.allclose(A @ Nx * r + B @ Nu * r, 0.0, atol=1e-15)
-    assert (CP @ Nx)[0, 0] == pytest.approx(1.0, rel=1e-15)
+    # The residual's rounding bound, row by row (Higham, Accuracy and Stability, Thm 9.4):
+    # LAPACK's solve (partial pivoting) returns z = [N_x; N_u] with (M + dM) z = [0; 1],
+    # |dM| <= gamma_3n P |L||U|, n = 3, for M = [[A, B], [C', 0]] = P L U; evaluating the rows
+    # (A N_x r + B N_u r, C' N_x r - r) rounds by at most gamma_4 |M||z| r more (3 products,
+    # then r); gamma_k <= k eps. Row 2 is 5477.53 x 1 mm less 3.19 x 1717 x 1 mm: its terms
+    # are 5.5, so one rounding of one of them is already 4e-16; the bound there is 3e-14.
+    M = np.block([[A, B], [CP, np.zeros((1, 1))]])
+    z = np.vstack([Nx, Nu])
+    P, L, U = scipy.linalg.lu(M)
+    bound = (9 * P @ np.abs(L) @ np.abs(U) @ np.abs(z) + 4 * np.abs(M) @ np.abs(z)) * EPS * r
+    assert np.all(np.abs(A @ Nx * r + B @ Nu * r) <= bound[:2])
+    assert abs((CP @ Nx)[0, 0] * r - r) <= bound[2]                 # C' x_R = r
     assert Nx[1, 0] == pytest.approx(5.69, rel=1e-12)          # x_vel = 5.69 x_pos at rest
     assert Nu[0, 0] == pytest.approx(-5477.53 / 3.19, rel=1e-12)
 

@@ -189,11 +189,17 @@ def test_svd_values_match_numpy(la):
         ref = np.linalg.svd(A, compute_uv=False)
         assert rc == LA_OK and np.all(np.diff(s) <= 0)
         assert np.max(np.abs(s - ref)) <= 1e-14 * max(m, n) * ref[0]
-        # columns graded over 12 decades: every value to high relative accuracy
+        # columns graded over 12 decades: every value to high relative accuracy. For G = B D,
+        # D diagonal and B with unit columns, one-sided Jacobi gets each singular value to a
+        # relative error of O(n eps kappa(B)) whatever D (Demmel & Veselic 1992), and LAPACK's
+        # bidiagonalization does as well on columns graded in decreasing order: seen at most
+        # 2.2 n eps kappa(B) between the two over four OpenBLAS kernels and numpy 1.24 and 2.4.
+        # (The fixed 1e-12 this replaces came within 2.4x of failing: numpy 1.24, Nehalem.)
         G = rng.standard_normal((m, n)) * 10.0 ** -np.linspace(0, 12, n)
         rc, s = la.svd_values(G)
         ref = np.linalg.svd(G, compute_uv=False)
-        assert rc == LA_OK and np.max(np.abs(s - ref) / ref) <= 1e-12
+        kappa = np.linalg.cond(G / np.linalg.norm(G, axis=0))
+        assert rc == LA_OK and np.max(np.abs(s - ref) / ref) <= 8 * max(m, n) * EPS * kappa
 
 
 def test_svd_and_sym_eig_of_rank_deficient_matrices(la):
