@@ -278,8 +278,10 @@ def test_the_monte_carlo_row_equals_single_runs_of_its_plants(paper, fmu_dir):
         sc = Scenario(**kw)
         overshoot.append(window_metrics(sc, simulate(sc, fmu_dir))["overshoot_pct"])
     p50, p90, p99, top = mc["multiscale"]["overshoot_pct_p50_p90_p99_max"]
-    assert p50 == pytest.approx(np.percentile(overshoot, 50), rel=1e-12)
-    assert p99 == pytest.approx(np.percentile(overshoot, 99), rel=1e-12)
+    # each percentile is a run's value (the inverted-CDF rule: a run that never settled, inf,
+    # must count as longer than the others, not be interpolated with them)
+    assert p50 == np.percentile(overshoot, 50, method="inverted_cdf")
+    assert p99 == np.percentile(overshoot, 99, method="inverted_cdf")
     assert top == max(overshoot)
     assert p99 < mc["lq_1e12"]["overshoot_pct_p50_p90_p99_max"][0]
 

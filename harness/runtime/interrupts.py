@@ -27,8 +27,11 @@ def name(signum):
         return f"signal {signum}"
 
 
-class Interrupted(Exception):
-    """A command ended by a signal; ``partial``: the rows recorded before it (or None)."""
+class Interrupted(BaseException):
+    """A command ended by a signal; ``partial``: the rows recorded before it (or None).
+
+    A BaseException, as KeyboardInterrupt is: library code's ``except Exception`` (Dask's
+    client, fmpy) must not swallow it."""
 
     def __init__(self, signum, where="", partial=None):
         self.signum, self.partial = signum, partial

@@ -5,7 +5,7 @@ gives its findings, worst first; none means ``ok``:
 
 * ``unstable``: the tracked output is not finite, or it is farther than half the step from
   its setpoint over the last 10 % of the run while not resting on a stop (diverging, or
-  oscillating without end);
+  oscillating without end; a run without a step: not finite only);
 * ``at stop``: the run ends with the stage resting on a travel stop (``plant.at_stop``);
 * ``saturated``: the command sits at its limit (the plant's or the controller's ``u_max``,
   and with ``force_model`` 1 the plant's ``F_bias``) over the whole last 10 % of the run;
@@ -56,7 +56,9 @@ def run_status(sc, result, metrics, segments=()):
     at_stop = "plant.at_stop" in table.dtype.names
     resting = at_stop and len(table) and bool(table["plant.at_stop"][-1])
     error = np.abs(y[-tail:] - r[-tail:])
-    if not np.all(np.isfinite(y)) or (not resting and np.max(error) > 0.5 * abs(sc.amplitude)):
+    # a run without a step (regulation against noise or loads) has no scale: finite is all
+    far = sc.amplitude != 0 and np.max(error) > 0.5 * abs(sc.amplitude)
+    if not np.all(np.isfinite(y)) or (not resting and far):
         found.append("unstable")
     if resting:
         found.append("at stop")

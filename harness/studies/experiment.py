@@ -25,8 +25,11 @@ __all__ = ["Claim", "Experiment", "Context", "record"]
 
 def record(manifest, sc, result, fmu_dir):
     """Add a finished run to ``manifest``: its label from the values it ran with, its status."""
-    metrics = window_metrics(sc, result)
-    status = status_text(run_status(sc, result, metrics, segment_metrics(sc, result)))
+    try:
+        metrics, segments = window_metrics(sc, result), segment_metrics(sc, result)
+    except (ValueError, IndexError):       # no step to measure (regulation, a start on target)
+        metrics, segments = {}, []
+    status = status_text(run_status(sc, result, metrics, segments))
     label = run_label({v: LABELS[k] for k, v in MODES.items()}, result.parameters, bool(sc.pair))
     manifest.add_run(label, sc, scenario_paths(sc, fmu_dir), result.parameters, status)
 

@@ -272,13 +272,13 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
             if scheduler:
                 client = Client(scheduler)
             else:
-                # the workers ignore SIGINT (a Ctrl-C reaches the whole process group: this
-                # process ends the sweep and closes them) and log errors only
-                with _sigint_ignored():
+                # the workers never see SIGINT (a Ctrl-C reaches the whole process group: this
+                # process ends the sweep and closes them) and log nothing below critical
+                with _sigint_blocked():
                     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
                                            threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.ERROR)
-                client = Client(cluster)
+                                           dashboard_address=None, silence_logs=logging.CRITICAL)
+                    client = Client(cluster)
             try:
                 # a window of tasks in flight, topped up as they finish: the scheduler never
                 # holds the whole sweep, and rows are written as they come
@@ -316,16 +316,22 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
 
 
 @contextmanager
-def _sigint_ignored():
-    """SIGINT ignored in the block (processes started in it inherit that), then as before."""
-    if threading.current_thread() is not threading.main_thread():
+def _sigint_blocked():
+    """Processes started in the block ignore SIGINT (the disposition SIG_IGN is inherited
+    across exec), and a SIGINT that comes meanwhile is not lost: it is blocked in this thread
+    too, and Linux keeps a blocked signal pending even while it is ignored, so it reaches this
+    process's handler when the block ends."""
+    if threading.current_thread() is not threading.main_thread() or \
+            not hasattr(signal, "pthread_sigmask"):
         yield
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def percentiles(rows, metric, mode):
