@@ -221,7 +221,7 @@ def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0)
     rss = lambda: psutil.Process(os.getpid()).memory_info().rss  # noqa: E731
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None) as cluster, Client(cluster) as client:
+                          dashboard_address=":0") as cluster, Client(cluster) as client:
             client.gather(client.map(run_one, specs[:workers * 2], fmu_dir=str(fmu_dir), pure=False))
             before = sum(client.run(rss).values())
             t0 = time.perf_counter()

@@ -277,7 +277,7 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
                 with _sigint_blocked():
                     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
                                            threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.CRITICAL)
+                                           dashboard_address=":0", silence_logs=logging.CRITICAL)
                     client = Client(cluster)
             try:
                 # a window of tasks in flight, topped up as they finish: the scheduler never
