@@ -40,6 +40,7 @@ def run(capsys, argv):
     (STEP + ["--random-load", "0.1@5000", "--out", "{tmp}/o"], "argument --random-load"),
     (STEP + ["--out", "{tmp}/afile"], "argument --out: .*is a file, not a folder"),
     (STEP + ["--out", "{tmp}/foreign"], "argument --out: .*not empty and was not written by this tool"),
+    (STEP + ["--out", "/proc/multiscale-fmu-test/o"], "argument --out: cannot create /proc/multiscale"),
     (STEP + ["--out", "{tmp}/o", "--channel", "2"], r"argument --channel: must lie in 1..1"),
     (STEP + ["--out", "{tmp}/o", "--param", "controller.q_in=1"], "did you mean q_int"),
     (STEP + ["--out", "{tmp}/o", "--param", "controller.u=1"], "controller.u is an output"),
@@ -204,8 +205,15 @@ def test_step_notes_a_plant_limit_the_controller_is_not_told(fmu_dir, tmp_path, 
             "--amplitude", "1e-3", "--duration", "0.02"]
     status, _, err = run(capsys, base + ["--param", "plant.u_max=6", "--out", tmp_path / "a"])
     assert status == 0
-    assert ("note: plant.u_max limits the force to +-6 but controller.u_max is inf: the controller "
-            "does not know the limit (set --param controller.u_max=6)") in err
+    assert ("note: plant.u_max limits the force to +-6 but controller.u_max is 0 (no limit): the "
+            "controller does not know the limit (set --param controller.u_max=6)") in err
+    status, _, err = run(capsys, base + ["--param", "plant.u_max=6", "--param", "controller.u_max=inf",
+                                         "--out", tmp_path / "d"])
+    assert status == 0 and "but controller.u_max is inf (no limit)" in err
+    # a limit of 0 is none (the FMUs' start values): no bogus "limits the force to +-0"
+    status, _, err = run(capsys, base + ["--param", "plant.u_max=0", "--param", "controller.u_max=6",
+                                         "--out", tmp_path / "e"])
+    assert status == 0 and "note:" not in err
     status, _, err = run(capsys, base + ["--param", "plant.force_model=1", "--out", tmp_path / "b"])
     assert status == 0 and "plant.F_bias (force_model 1: the pair's range) limits the force to +-8.58547" in err
     status, _, err = run(capsys, base + ["--param", "plant.u_max=6", "--param", "controller.u_max=6",

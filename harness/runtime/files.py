@@ -100,6 +100,18 @@ def check_output_folder(path, option="--out"):
         parent = parent.parent
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{option}: cannot write into {parent}")
+    if not path.exists():                # a folder the system refuses (/proc, /sys, read-only)
+        made = []
+        try:
+            for folder in reversed([path, *path.parents]):
+                if not folder.exists():
+                    folder.mkdir()
+                    made.append(folder)
+        except OSError as exc:
+            raise ValueError(f"{option}: cannot create {path}: {exc.strerror or exc}") from None
+        finally:
+            for folder in reversed(made):
+                folder.rmdir()
 
 
 PARTIAL = "PARTIAL.txt"
