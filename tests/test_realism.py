@@ -228,11 +228,14 @@ def test_both_flavours_agree(fmu_dir, case):
 
 @pytest.mark.parametrize("flavour", FLAVOURS)
 @pytest.mark.parametrize("who, name, value, says", [
-    ("controller", "u_max", 0.0, "u_max: the command limit must be > 0 (INF: no limit), got 0"),
-    ("controller", "u_max", float("nan"), "u_max: must be a number > 0 or INF (no limit), got nan"),
+    ("controller", "u_max", -1.0, "u_max: the command limit must be >= 0 (0 or INF: no limit), got -1"),
+    ("controller", "u_max", float("nan"), "u_max: must be a number >= 0 (0 or INF: no limit), got nan"),
+    ("controller", "du_max", -float("inf"), "du_max: must be a number >= 0 (0 or INF: no limit), got -inf"),
     ("controller", "anti_windup", 2, "anti_windup: must be 0 (off) or 1 (conditional integration), got 2"),
-    ("controller", "travel", 0.0, "travel: the reference model's travel must be > 0 (INF: none), got 0"),
-    ("plant", "travel", -1e-3, "travel: the travel must be > 0 (INF: no stops), got -0.001"),
+    ("controller", "travel", -1e-3,
+     "travel: the reference model's travel must be >= 0 (0 or INF: none), got -0.001"),
+    ("plant", "travel", -1e-3, "travel: the travel must be >= 0 (0 or INF: no stops), got -0.001"),
+    ("plant", "u_max", float("nan"), "u_max: must be a number >= 0 (0 or INF: no limit), got nan"),
     ("plant", "delay", 1001, "delay: must be a whole number of steps in 0..1000, got 1001"),
     ("plant", "force_model", 3, "force_model: must be 0 (linear) or 1 (electromagnetic), got 3"),
     ("plant", "res_pos", -1e-9, "res_pos: the sensor resolution must be >= 0 (0: off), got -1.0000000000000001e-09"),

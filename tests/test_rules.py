@@ -5,8 +5,9 @@ Each parameter of the paper's pair and of a spec pair (structured names, off-dia
 weights) is set alone to the edge values of its rule (each end of its range, the next double
 beyond it, 0, +-inf, nan, +-1e300) in the Python and the native FMU; fmi2ExitInitializationMode
 must then succeed in both or fail in both, with the same message. The oracle of the verdict is
-the rule itself (an independent evaluation of its range on the value), and for a value the
-rule takes, that the design runs in both.
+the rule itself (an independent evaluation of its range on the value; a limit's documented
+rule, 0 and INF no limit, negative and NaN refused, written out in :func:`limit_verdict`), and
+for a value the rule takes, that the design runs in both.
 """
 
 import math
@@ -55,10 +56,22 @@ def edge_values(rule, diagonal=True):
     return tuple(dict.fromkeys(out))
 
 
+def limit_verdict(value):
+    """The documented rule of a limit (u_max, du_max, travel), written out here, not read from
+    the table: 0 and +INF both mean no limit, any number > 0 is a limit; a negative number,
+    -INF and NaN are refused."""
+    if math.isnan(value) or value == -math.inf:
+        return False
+    return value == 0.0 or value == math.inf or value > 0.0
+
+
 def rule_verdict(rule, name, value, diagonal=True):
     """What the rule alone says of one value: True (passes), False (refused)."""
     if rule is not None and rule.kind == "choice":
         return value in rule.choices
+    if rule is not None and rule.key in ("u_max", "du_max", "travel"):
+        assert rule.infinite, rule                 # the table marks every limit as one
+        return limit_verdict(value)
     if isinstance(value, float) and not math.isfinite(value):
         if not (value == math.inf and rule is not None and rule.infinite):
             return False
@@ -146,12 +159,22 @@ def test_both_flavours_give_the_same_verdict_and_message_at_every_edge(fmu_dir, 
 
 
 def test_the_rules_are_what_the_variables_declare():
-    """Every limit variable (may be INF) has a rule that allows +INF; every rule's key is a key of
-    its kind's design problem."""
+    """Every limit variable (0 or INF: no limit) has a rule that allows both; every rule's key
+    is a key of its kind's design problem; a limit starts finite: 0 (off) or its value."""
     from multiscale_fmu.interface import CONTROLLER, PLANT
 
     for iface in (CONTROLLER, PLANT):
         for rule in rules_of(iface.kind):
             assert rule.key in iface.base, (iface.kind, rule.key)
         assert {r.key for r in rules_of(iface.kind) if r.infinite} <= set(iface.base)
+        assert {r.key for r in rules_of(iface.kind) if r.infinite} == \
+            {"u_max", "du_max", "travel"} & set(iface.base)
+        for rule in rules_of(iface.kind):
+            if rule.infinite:
+                assert rule.accepts(0.0) and rule.accepts(math.inf) and rule.accepts(1e-3)
+                assert not rule.accepts(-1e-3) and not rule.accepts(math.nan)
+                assert rule.domain() == "[0, INF]", rule.domain()
+        for v in iface.variables:
+            if v.causality == "parameter" and v.targets[0][0] in INFINITE_OK:
+                assert v.start == 0.0 or 0 < v.start < math.inf, (v.name, v.start)
     assert WEIGHT_MAX == 1e30 and np.isfinite(WEIGHT_MAX ** 2 * 1e-300)

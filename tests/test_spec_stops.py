@@ -95,6 +95,12 @@ def test_the_stops_key_takes_states_and_rows():
                                            {"row": [1, 0, -1, 0], "travel": None}]))
     assert np.array_equal(spec.stop_rows, [[0, 0, 1, 0], [1, 0, -1, 0]])
     assert list(spec.stop_travel) == [1e-3, math.inf]
+    # 0 is no stop too (as null), and the plant's variable of a stop that is none starts at 0
+    spec = load_spec(dict(TWO_MASS, stops=[{"state": 3, "travel": 0}]))
+    assert list(spec.stop_travel) == [math.inf]
+    from multiscale_fmu.interface import Interface
+    starts = {v.name: v.start for v in Interface.plant(spec).variables}
+    assert starts["travel[2]"] == 0.0 and starts["travel[1]"] == 2.5e-3
     assert load_spec({k: v for k, v in TWO_MASS.items() if k != "stops"}).stop_rows.shape == (0, 4)
 
 
@@ -105,7 +111,8 @@ def test_the_stops_key_takes_states_and_rows():
     ([{"state": 1, "row": [1, 0, 0, 0], "travel": 1e-3}], r"stops\[0\]: expected \"travel\" and one of"),
     ([{"row": [1, 0, 0], "travel": 1e-3}], r"stops\[0\]: row: expected shape \(1, 4\)"),
     ([{"row": [0, 0, 0, 0], "travel": 1e-3}], r"stops\[0\]: row: must not be all zero"),
-    ([{"state": 2, "travel": 0}], r"stops\[0\]: travel: expected a number > 0"),
+    ([{"state": 2, "travel": -1e-3}], r"stops\[0\]: travel: expected a number >= 0 \(null or 0: no stop\), got -0.001"),
+    ([{"state": 2, "travel": float("nan")}], r"stops\[0\]: travel: expected a number >= 0"),
 ])
 def test_a_bad_stop_is_refused_naming_it(stops, match):
     with pytest.raises(SpecError, match=match):

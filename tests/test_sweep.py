@@ -89,6 +89,8 @@ def test_one_and_two_workers_give_the_same_rows(capsys, fmu_dir, tmp_path):
 @pytest.mark.parametrize("argv, says", [
     (["--vary", "controller.q_in=1,2"], "did you mean q_int"),
     (["--vary", "controller.q_int=1,fast"], "expected a number or xFACTOR"),
+    # a limit that is off starts at 0: xF of it would be the same run, no limit, for every F
+    (["--vary", "controller.u_max=x2"], "scales the start value, which is 0 (a limit's 0: no limit)"),
     (["--monte-carlo", "5", "--spread", "plant.a21=150%"], "must lie in"),
     (["--spread", "plant.a21=10%"], "needs --monte-carlo"),
     (["--monte-carlo", "5"], "give --spread"),

@@ -22,6 +22,8 @@ import math
 import time
 import xml.etree.ElementTree as ET
 
+from .errors import BuildError
+
 __all__ = ["model_description", "LOG_CATEGORIES", "DEFAULT_EXPERIMENT"]
 
 #: The log categories both flavours log under.
@@ -48,15 +50,17 @@ def _initial_dependencies(iface, var):
                   if any(wanted(t) for t in other.targets))
 
 
-def _number(value, type_):
-    """A start value as xs:double / xs:int / xs:boolean text (a limit's INF as xs:double's INF)."""
+def _number(value, type_, name=""):
+    """A start value as xs:double / xs:int / xs:boolean text. A Real start is finite: xs:double's
+    INF is refused or mangled by importers (a limit that is off starts at 0; docs/design.md,
+    "No limit")."""
     if type_ == "Boolean":
         return "true" if value else "false"
     if type_ == "Integer":
         return str(int(value))
     value = float(value)
-    if math.isinf(value):
-        return "INF" if value > 0 else "-INF"
+    if not math.isfinite(value):
+        raise BuildError(f"{name}: a Real start value must be finite, got {value!r}")
     return repr(value)
 
 
@@ -110,7 +114,7 @@ def model_description(iface, flavour, guid, version, sources=()):
         sv = ET.SubElement(variables, "ScalarVariable", attrs)
         typed = {}
         if var.causality in ("parameter", "input") and var.start is not None:
-            typed["start"] = _number(var.start, var.type)
+            typed["start"] = _number(var.start, var.type, var.name)
         if var.type == "Real" and var.unit:
             typed["unit"] = var.unit
         ET.SubElement(sv, var.type, typed)

@@ -1,10 +1,12 @@
 """An SSP 1.0 archive of the closed loop: both FMUs in resources/, one SystemStructure.ssd."""
 
+import math
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
 from .archive import Archive
+from .errors import BuildError
 
 __all__ = ["write_ssp"]
 
@@ -62,6 +64,10 @@ def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_ti
                                  q(SSV, "ParameterSet"), version="1.0", name="experiment")
             params = ET.SubElement(pset, q(SSV, "Parameters"))
             for var, (kind, value) in values.items():
+                if kind == "Real" and not math.isfinite(value):
+                    # xs:double's INF is refused or mangled by importers (docs/design.md,
+                    # "No limit"); a limit that is off is 0
+                    raise BuildError(f"{inst}.{var}: an SSP parameter value must be finite, got {value!r}")
                 par = ET.SubElement(params, q(SSV, "Parameter"), name=var)
                 ET.SubElement(par, q(SSV, kind), value=repr(value))
     links = ET.SubElement(system, q(SSD, "Connections"))

@@ -55,7 +55,7 @@ import numpy as np
 from .design import PIDesign
 from .errors import DesignError
 from .kernel import matvec
-from .plant import as_matrix, check_period, check_plant, zoh
+from .plant import as_limit, as_matrix, check_period, check_plant, zoh
 
 __all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MODES", "LIMIT_KEYS",
            "MODE_TABLE", "law_matrices", "sample_count", "SampledLaw", "GainSwitchingLaw", "IntegralResetLaw", "SampleClock"]
@@ -63,7 +63,8 @@ __all__ = ["CONVENTIONAL", "MULTISCALE", "GAIN_SWITCHING", "INTEGRAL_RESET", "MO
 #: Most samples one communication step may take (a bound on the work of one fmi2DoStep).
 MAX_SAMPLES = 1e6
 #: The keyword arguments of the laws that limit the command (the design problem's keys of the
-#: same names): :class:`SampledLaw`'s ``u_max``, ``du_max``, ``anti_windup``, ``travel``.
+#: same names): :class:`SampledLaw`'s ``u_max``, ``du_max``, ``anti_windup``, ``travel`` (a
+#: limit of 0 or INF: none).
 LIMIT_KEYS = ("u_max", "du_max", "anti_windup", "travel")
 
 CONVENTIONAL = 0
@@ -156,16 +157,17 @@ class SampledLaw:
     xm0 : array_like, shape (n,)
         Initial reference-model state.
     u_max : array_like, shape (r,), optional
-        Command limits, ``|u| <= u_max`` (default infinite: no limit); see :meth:`_limit`.
+        Command limits, ``|u| <= u_max`` (default: no limit; an entry of 0 or INF: none, as
+        for ``du_max`` and ``travel``: :func:`.plant.no_limit`); see :meth:`_limit`.
     du_max : array_like, shape (r,), optional
         Slew-rate limits (per second): the command changes by at most ``du_max Ts`` from one
-        sample to the next, ``|u[k] - u[k-1]| <= du_max Ts`` (``u[-1] = 0``; default
-        infinite: no limit); the reference model's own command is held to it too.
+        sample to the next, ``|u[k] - u[k-1]| <= du_max Ts`` (``u[-1] = 0``; default:
+        no limit); the reference model's own command is held to it too.
     anti_windup : int, optional
         1 (default): conditional integration while a command is limited (by ``u_max`` or by
         ``du_max``); 0: none.
     travel : array_like, shape (p,), optional
-        The tracked outputs' travel the reference model respects (default infinite).
+        The tracked outputs' travel the reference model respects (default: none).
     """
 
     def __init__(self, A, B, Cp, design, Ts, mode, xm0, u_max=None, anti_windup=1, travel=None,
@@ -179,9 +181,11 @@ class SampledLaw:
         M = np.block([[Cu, Du], [As, Bs]])
         self._rows = tuple(tuple(row) for row in M.tolist())
         self._matvec = matvec(self._rows)           # out = M [s; w], compiled once
-        self.u_max = [math.inf] * self.r if u_max is None else [float(v) for v in u_max]
-        self.travel = [math.inf] * self.p if travel is None else [float(v) for v in travel]
-        du_max = [math.inf] * self.r if du_max is None else [float(v) for v in du_max]
+        # a limit of 0 or INF is none (plant.no_limit): INF from here on, so both give the
+        # same arithmetic, bit for bit
+        self.u_max = [math.inf] * self.r if u_max is None else [as_limit(v) for v in u_max]
+        self.travel = [math.inf] * self.p if travel is None else [as_limit(v) for v in travel]
+        du_max = [math.inf] * self.r if du_max is None else [as_limit(v) for v in du_max]
         self.du_step = [v * self.Ts for v in du_max]      # the largest change per sample
         # governed: a finite command limit, slew rate or travel (the model's setpoint then goes
         # through the reference governor and the command through the limits)
@@ -395,7 +399,8 @@ def _rows(M):
 
 def _clip(v, u_max, prev, step):
     """``v`` within the magnitude limit ``+-u_max`` and within ``step`` of ``prev`` (the slew
-    limit; ``prev`` is within the magnitude limit)."""
+    limit; ``prev`` is within the magnitude limit). A limit that is off is INF here (the law
+    maps a 0 to INF first: a 0 would clip to 0)."""
     return min(max(v, -u_max, prev - step), u_max, prev + step)
 
 

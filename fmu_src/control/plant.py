@@ -17,7 +17,7 @@ from scipy.linalg import expm
 from .errors import DesignError, DimensionError
 from .kernel import exceeds, matvec
 
-__all__ = ["as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
+__all__ = ["no_limit", "as_limit", "as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
            "em_force", "RK4_STEP", "contact"]
 
 #: force_model 1 is integrated by classical RK4 in ``m = ceil(h rho(A) / RK4_STEP)`` equal
@@ -133,6 +133,20 @@ class NonFiniteState(ArithmeticError):
     def __init__(self, index, value):
         super().__init__(f"state {index + 1} is not finite after the step ({value!r})")
         self.index, self.value = index, value
+
+
+def no_limit(value):
+    """Whether a limit's value (``u_max``, ``du_max``, ``travel``) means "no limit": 0 (what the
+    FMUs' start values say: a finite number every importer reads), +INF (accepted as the
+    same), or anything else not > 0 (which the parameter rules refuse)."""
+    return not 0.0 < value < math.inf
+
+
+def as_limit(value):
+    """A limit as the laws use it: its value, or +INF where it means no limit
+    (:func:`no_limit`); 0 and INF then give the same arithmetic, bit for bit."""
+    value = float(value)
+    return math.inf if no_limit(value) else value
 
 
 def as_matrix(name, value, shape=None):
@@ -348,9 +362,10 @@ class PlantStepper:
     B : array_like, shape (n, r)
     x0 : array_like, shape (n,)
     u_max : array_like, shape (r,), optional
-        Actuator limits: the force applied is ``u`` clipped to ``+-u_max`` (default: no limit).
+        Actuator limits: the force applied is ``u`` clipped to ``+-u_max`` (default: no limit;
+        an entry of 0 or INF: none, :func:`no_limit`).
     travel, P : array_like, shapes (m,) and (m, n), optional
-        Hard stops at ``|P[i] x| = travel[i]`` (default: none). After a step that ends at or
+        Hard stops at ``|P[i] x| = travel[i]`` (default: none; a travel of 0 or INF: no stop). After a step that ends at or
         beyond a stop, the state is put on the contact (:func:`contact`): the stopped outputs
         at the stop and their rates ``P[i] A x`` zero (an inelastic contact), a unit row's
         state set to the stop whatever the force. While the force pushes into the stop the
@@ -381,9 +396,9 @@ class PlantStepper:
         self.x0 = as_matrix("x0", x0, (self.n, 1)).ravel()
         self._cache, self._anchors = {}, {}
         self._h = self._rows_h = None      # the latest step size and its rows
-        self.u_max = [math.inf] * r if u_max is None else [float(v) for v in u_max]
+        self.u_max = [math.inf] * r if u_max is None else [as_limit(v) for v in u_max]
         self.limited = any(math.isfinite(v) for v in self.u_max)
-        travel = [] if travel is None else [float(v) for v in travel]
+        travel = [] if travel is None else [as_limit(v) for v in travel]     # 0, INF: no stop
         P = np.zeros((len(travel), n)) if P is None else np.asarray(P, dtype=float)
         # (index, travel, row of P, the row as a tuple: the check of every step in plain floats)
         self._stops = [(i, t, tuple(float(v) for v in P[i]))

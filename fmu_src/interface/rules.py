@@ -14,13 +14,18 @@ Both flavours check in the same order, with the same messages
 
 1. the choices of the Integer parameters (``mode``, ``design`` ...), in table order;
 2. every Real parameter finite, by value reference ("must be a finite number"; a key whose
-   rule allows +INF, a limit: "must be a number > 0 or INF (no limit)");
+   rule allows +INF, a limit: "must be a number >= 0 (0 or INF: no limit)");
 3. the ranges of the Real keys, in table order, entry by entry (by the variable that sets it);
 4. the LQ weights: each diagonal entry in its range, each off-diagonal one within the bound,
    each matrix exactly symmetric;
 5. the rules across parameters (``kind`` ``"within"``): the plant's initial state within its
    travel stops, ``|P[i,:] x0| <= travel[i]`` for every stop (a start exactly on a stop is
-   allowed: the stage starts at the stop, ``at_stop`` true).
+   allowed: the stage starts at the stop, ``at_stop`` true; a travel of 0 or INF is no stop).
+
+The limits (``u_max``, ``du_max``, ``travel``: rules with ``infinite``) take 0 or +INF for "no
+limit": 0 is what every start value and every archive says (a finite number every importer
+reads; docs/design.md, "No limit"), INF is accepted as the same (``--param u_max=inf``, older
+archives). Any value > 0 is a limit; a negative one, -INF and NaN are refused.
 
 The design's own checks (stabilizable, detectable, a stable closed loop with a margin) follow;
 they are the mathematics (:mod:`multiscale_fmu.control.design` and ``native/design.c``).
@@ -30,9 +35,11 @@ import math
 from dataclasses import dataclass
 
 from ..control.errors import DesignError
+from ..control.plant import as_limit, no_limit  # noqa: F401 (the one definition, re-exported)
 
 __all__ = ["Rule", "RuleError", "CONTROLLER_RULES", "PLANT_RULES", "rules_of", "domain_of", "num", "check",
-           "TS_MIN", "TS_MAX", "MAX_TIME", "MAX_DELAY", "WEIGHT_MAX", "INFINITE_OK"]
+           "TS_MIN", "TS_MAX", "MAX_TIME", "MAX_DELAY", "WEIGHT_MAX", "INFINITE_OK", "NO_LIMIT",
+           "no_limit", "as_limit"]
 
 #: Valid range of the sample period (s): below it a step of 1 s would need more than
 #: 1e9 samples; above it nothing is sampled in any realistic run.
@@ -58,7 +65,7 @@ class Rule:
 
     ``kind``: ``"choice"`` (an Integer: one of ``choices``), ``"range"`` (each entry in
     ``[low, high]``, an end excluded where ``open_low`` / ``open_high``; with ``infinite``
-    +INF is allowed too: no limit), ``"weight"`` (an LQ weight matrix: diagonal entries in
+    +INF is allowed too: a limit, whose 0 and INF mean no limit, see :func:`no_limit`), ``"weight"`` (an LQ weight matrix: diagonal entries in
     the range, off-diagonal ones within ``+-high``, exactly symmetric) or ``"within"`` (the
     plant's ``x0`` within its stops: ``|P[i,:] x0| <= travel[i]``). ``text``: the refusal,
     ``"<variable>: <text>, got <value>"`` (``"within"``: ``"<variables>: <text> (|<stopped
@@ -92,7 +99,7 @@ class Rule:
         """The values it takes, in interval notation (``[1e-09, 1000]``, ``(0, INF]``, ``0..1000``);
         an off-diagonal weight entry: ``[-high, high]``."""
         if self.kind == "within":
-            return "finite, within the stops: |P[i,:] x0| <= travel[i]"
+            return "finite, within the stops: |P[i,:] x0| <= travel[i] (travel[i] > 0)"
         if self.kind == "choice":
             values = sorted(self.choices)
             if values == list(range(values[0], values[-1] + 1)) and len(values) > 4:
@@ -134,12 +141,12 @@ CONTROLLER_RULES = (
     Rule("ramp_time", "range", f"must lie in [0, {MAX_TIME:g}] s", low=0.0, high=MAX_TIME),
     Rule("reset_band", "range", "must lie in (0, 1)", low=0.0, high=1.0, open_low=True,
          open_high=True),
-    Rule("u_max", "range", "the command limit must be > 0 (INF: no limit)", low=0.0,
-         open_low=True, infinite=True),
-    Rule("du_max", "range", "the command's slew-rate limit must be > 0 (INF: no limit)", low=0.0,
-         open_low=True, infinite=True),
-    Rule("travel", "range", "the reference model's travel must be > 0 (INF: none)", low=0.0,
-         open_low=True, infinite=True),
+    Rule("u_max", "range", "the command limit must be >= 0 (0 or INF: no limit)", low=0.0,
+         infinite=True),
+    Rule("du_max", "range", "the command's slew-rate limit must be >= 0 (0 or INF: no limit)",
+         low=0.0, infinite=True),
+    Rule("travel", "range", "the reference model's travel must be >= 0 (0 or INF: none)",
+         low=0.0, infinite=True),
     Rule("Q", "weight", f"an LQ state weight must be >= 0 (and at most {WEIGHT_MAX:g})", low=0.0,
          high=WEIGHT_MAX),
     Rule("R", "weight", f"the LQ input weight must be > 0 (and at most {WEIGHT_MAX:g})", low=0.0,
@@ -151,9 +158,9 @@ CONTROLLER_RULES = (
 PLANT_RULES = (
     _choice("delay", range(MAX_DELAY + 1), f"must be a whole number of steps in 0..{MAX_DELAY}"),
     _choice("force_model", (0, 1), "must be 0 (linear) or 1 (electromagnetic)"),
-    Rule("u_max", "range", "the actuator limit must be > 0 (INF: no limit)", low=0.0,
-         open_low=True, infinite=True),
-    Rule("travel", "range", "the travel must be > 0 (INF: no stops)", low=0.0, open_low=True,
+    Rule("u_max", "range", "the actuator limit must be >= 0 (0 or INF: no limit)", low=0.0,
+         infinite=True),
+    Rule("travel", "range", "the travel must be >= 0 (0 or INF: no stops)", low=0.0,
          infinite=True),
     Rule("res", "range", "the sensor resolution must be >= 0 (0: off)", low=0.0),
     Rule("gap", "range", "the air gap must be > 0", low=0.0, open_low=True),
@@ -161,8 +168,14 @@ PLANT_RULES = (
     Rule("x0", "within", "the initial state must lie within the travel stops"),
 )
 
-#: Keys whose Real parameters may be +infinity (no limit); every other Real parameter is finite.
+#: Keys whose Real parameters are limits: 0 or +INF is no limit (and +INF is allowed, unlike
+#: for every other Real parameter, which must be finite).
 INFINITE_OK = frozenset(r.key for r in CONTROLLER_RULES + PLANT_RULES if r.infinite)
+
+#: The start value of a limit that is off: finite, so every importer reads it (xs:double's
+#: "INF" is refused or mangled by some; see docs/design.md, "No limit").
+NO_LIMIT = 0.0
+
 
 
 def rules_of(kind):
@@ -182,7 +195,7 @@ def _finite(iface, values, infinite):
                 raise RuleError(f"{var.name}: must be a finite number, got {num(value)}")
             if var.targets[0][0] in infinite:
                 if math.isnan(value) or value == -math.inf:
-                    raise RuleError(f"{var.name}: must be a number > 0 or INF (no limit), "
+                    raise RuleError(f"{var.name}: must be a number >= 0 (0 or INF: no limit), "
                                     f"got {num(value)}")
             elif not math.isfinite(value):
                 raise RuleError(f"{var.name}: must be a finite number, got {num(value)}")
@@ -255,7 +268,7 @@ def _within(iface, rule, problem):
         for c, v in zip(row, x0):
             if c != 0.0:
                 pos += c * float(v)
-        if abs(pos) <= t:
+        if t == 0.0 or abs(pos) <= t:                # a travel of 0 (or INF): no stop
             continue
         support = [j for j, c in enumerate(row) if c != 0.0]
         names = [iface.element_name("x0", j) or f"x0[{j + 1}]" for j in support]

@@ -20,16 +20,16 @@ A spec file is JSON with the keys
                           :data:`SETPOINT_FRACTION` of it (1 mm for the 2.5-mm
                           stage, the paper's step); required otherwise
 ``u_max``                 optional, the actuators' limit of each input (+-u_max;
-                          default infinite: no limit), for controller and plant
+                          null or 0: no limit, the default), for controller and plant
 ``travel``                optional, the travel of each tracked output: hard stops
                           at +-travel (default 2.5e-3 for an output in m, the
-                          paper's 5 x 5 mm stage, else infinite)
+                          paper's 5 x 5 mm stage, else none; null or 0: none)
 ``stops``                 optional, more travel stops of the plant beyond the
                           tracked outputs' (an untracked mass, a gap): a list of
                           ``{"state": j, "travel": t}`` (a stop on state j,
                           1-based: the unit row e_j) or ``{"row": [n numbers],
                           "travel": t}`` (on the output ``row . x``); ``t`` > 0,
-                          or null: none. They follow the tracked ones: the
+                          or null or 0: none. They follow the tracked ones: the
                           plant's ``travel[p+k]`` and ``P[p+k,j]``
 ``gap``, ``F_bias``       optional, per input, the electromagnet pair of the plant's
                           ``force_model`` 1: nominal air gap (default 5e-3 m) and bias
@@ -74,7 +74,7 @@ import numpy as np
 
 from ..control.errors import DesignError
 from ..control.law import MODE_TABLE
-from .rules import MAX_DELAY
+from .rules import MAX_DELAY, NO_LIMIT, no_limit
 
 __all__ = ["SpecError", "Spec", "load_spec", "builtin_spec", "Var", "Interface", "NAMED_UNITS",
            "SPEC_DIR", "CONTROLLER_KEYS", "PLANT_KEYS", "loop_connections", "SETPOINT_FRACTION"]
@@ -288,18 +288,23 @@ def load_spec(source):
             if u not in units:
                 raise SpecError(f"{where}: {key}: unknown unit {u!r} (known: "
                                 f"{', '.join(sorted(units))}; define others in 'units')")
-    def limits(key, count, default):
+    def limits(key, count, default, off=False):
+        """``count`` numbers > 0 (null: INF); ``off``: a limit, whose null and 0 are no limit
+        (INF here: the Spec keeps a missing limit as INF, its variables start at 0)."""
         value = raw.get(key, default)
         try:
-            arr = np.array([float("inf") if v is None else v for v in value], dtype=float)
+            arr = np.array([float("inf") if v is None or (off and v == 0) else v for v in value],
+                           dtype=float)
         except (TypeError, ValueError):
             arr = None
         if arr is None or arr.shape != (count,) or np.any(np.isnan(arr)) or np.any(arr <= 0):
-            raise SpecError(f"{where}: {key}: expected {count} numbers > 0 (null: no limit)")
+            if off:
+                raise SpecError(f"{where}: {key}: expected {count} numbers >= 0 (null or 0: no limit)")
+            raise SpecError(f"{where}: {key}: expected {count} numbers > 0")
         return arr
 
-    u_max = limits("u_max", r, [None] * r)
-    travel = limits("travel", p, [TRAVEL_M if u == "m" else None for u in output_units])
+    u_max = limits("u_max", r, [None] * r, off=True)
+    travel = limits("travel", p, [TRAVEL_M if u == "m" else None for u in output_units], off=True)
     if "setpoint" not in raw:
         free = [i for i in range(p) if not math.isfinite(travel[i])]
         if free:
@@ -354,9 +359,9 @@ def _stops(where, value, n):
             if not np.any(row):
                 raise SpecError(f"{at}: row: must not be all zero")
         t = stop["travel"]
-        t = math.inf if t is None else t
+        t = math.inf if t is None or (not isinstance(t, bool) and t == 0) else t
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not t > 0:
-            raise SpecError(f"{at}: travel: expected a number > 0 (null: no stop), got {t!r}")
+            raise SpecError(f"{at}: travel: expected a number >= 0 (null or 0: no stop), got {t!r}")
         rows.append(row)
         travels.append(float(t))
     return np.array(rows).reshape(len(rows), n), np.array(travels, dtype=float)
@@ -510,13 +515,24 @@ def _extra(spec):
     return spec.stop_rows, spec.stop_travel
 
 
+def _off(values):
+    """A limit's values as the variables hold them: a missing one (INF in the Spec) as
+    :data:`.rules.NO_LIMIT`, 0, the finite start value every importer reads."""
+    return np.array([NO_LIMIT if no_limit(v) else float(v) for v in np.atleast_1d(values)])
+
+
+def _start(value):
+    """One limit's start value (:func:`_off`)."""
+    return float(_off([value])[0])
+
+
 def _problem_base(spec, kind):
     n, r, p = spec.n, spec.r, spec.p
     if kind == "plant":
         return {"A": spec.A.copy(), "B": spec.B.copy(), "x0": spec.x0.copy(),
                 "u": np.zeros(r), "d": np.zeros(r), "n": np.zeros(n), "y": np.zeros(n),
-                "x": np.zeros(n), "u_max": spec.u_max.copy(),
-                "travel": np.r_[spec.travel, _extra(spec)[1]],
+                "x": np.zeros(n), "u_max": _off(spec.u_max),
+                "travel": _off(np.r_[spec.travel, _extra(spec)[1]]),
                 "P": np.vstack([spec.Cp, _extra(spec)[0]]), "res": np.zeros(n), "delay": 0, "at_stop": 0,
                 "force_model": 0, "gap": spec.gap.copy(), "F_bias": spec.F_bias.copy(),
                 "G": spec.G.copy()}
@@ -526,8 +542,8 @@ def _problem_base(spec, kind):
             "ramp_time": spec.ramp_time, "reset_band": spec.reset_band,
             "r": np.zeros(p), "y": np.zeros(n), "u": np.zeros(r), "xm": np.zeros(n),
             "xi": np.zeros(p), "K_C": np.zeros((r, n)), "K_I": np.zeros((r, p)),
-            "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p)), "u_max": spec.u_max.copy(),
-            "anti_windup": 1, "travel": np.full(p, np.inf), "du_max": np.full(r, np.inf)}
+            "N_x": np.zeros((n, p)), "N_u": np.zeros((r, p)), "u_max": _off(spec.u_max),
+            "anti_windup": 1, "travel": np.full(p, NO_LIMIT), "du_max": np.full(r, NO_LIMIT)}
 
 
 _MODE_TEXT = "Control law: " + ", ".join(f"{value} {text}" for value, (_, _, text) in MODE_TABLE.items())
@@ -542,19 +558,22 @@ _SWITCHING_VARS = (
 _ANTI_WINDUP_TEXT = ("Anti-windup of the integral when a command saturates at u_max: 0 off, "
                      "1 conditional integration (default): the integral holds while integrating "
                      "would drive a saturated command further into its limit")
-_U_MAX_TEXT = ("limit of the command: |u| <= u_max, > 0; INF: no limit (default). With a "
+_U_MAX_TEXT = ("limit of the command: |u| <= u_max, > 0; 0: no limit (the default; INF "
+               "means the same). With a "
                "limit the reference model's setpoint is governed so that the model's own "
                "command stays within it (a reference governor), and in mode 1 the command "
                "follows that setpoint")
 
 _DU_MAX_TEXT = ("slew-rate limit: the command changes by at most du_max * Ts from one sample to "
-                "the next (from 0 before the first), > 0; INF: no limit (default). The "
+                "the next (from 0 before the first), > 0; 0: no limit (the default; INF "
+                "means the same). The "
                 "reference governor keeps the reference model's own command to it too, and a "
                 "slew-limited command counts as limited for the anti-windup")
-_GOV_TRAVEL_TEXT = ("that the reference model respects (mode 1): with a finite value the "
+_GOV_TRAVEL_TEXT = ("that the reference model respects (mode 1): with a value > 0 the "
                     "reference governor also keeps the model's output within +-travel, so a "
                     "setpoint at or beyond the plant's stops is approached without passing "
-                    "them; > 0, INF: not constrained (default). Set it to the plant's travel")
+                    "them; > 0; 0: not constrained (the default; INF means the same). Set it to "
+                    "the plant's travel")
 
 
 def _par(name, unit, description, start, *targets, type_="Real"):
@@ -645,13 +664,13 @@ def _structured_controller(spec):
                   f"Setpoint feedforward u_R = N_u r, entry [{k + 1},{i + 1}]", ("N_u", k, i))
              for k in range(r) for i in range(p)]
     rows += [_par(f"u_max[{k + 1}]", unit(iu[k]), f"Command {k + 1} ({spec.input_names[k]}) "
-                  f"{_U_MAX_TEXT}", float(spec.u_max[k]), ("u_max", k)) for k in range(r)]
+                  f"{_U_MAX_TEXT}", _start(spec.u_max[k]), ("u_max", k)) for k in range(r)]
     rows += [_par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer")]
     rows += [_par(f"travel[{i + 1}]", unit(ou[i]), f"Travel of tracked output {i + 1} "
-                  f"({spec.output_names[i]}) {_GOV_TRAVEL_TEXT}", math.inf, ("travel", i))
+                  f"({spec.output_names[i]}) {_GOV_TRAVEL_TEXT}", NO_LIMIT, ("travel", i))
              for i in range(p)]
     rows += [_par(f"du_max[{k + 1}]", unit(_combine((iu[k], 1), (sec, -1))), f"Command {k + 1} "
-                  f"({spec.input_names[k]}) {_DU_MAX_TEXT}", math.inf, ("du_max", k)) for k in range(r)]
+                  f"({spec.input_names[k]}) {_DU_MAX_TEXT}", NO_LIMIT, ("du_max", k)) for k in range(r)]
     labels = {key: key for key in CONTROLLER_KEYS}
     return Interface("controller", spec, rows, _problem_base(spec, "controller"), labels, used, True)
 
@@ -739,10 +758,10 @@ def _scalar_controller(spec):
         Var("K_vel", "Real", "calculatedParameter", "fixed", "N.s/m", "Resulting LQ gain on the second state, K_C[2]", None, (("K_C", 0, 1),)),
         Var("K_int", "Real", "calculatedParameter", "fixed", "N/(m.s)", "Resulting LQ gain on the integral, K_I", None, (("K_I", 0, 0),)),
         Var("N_u", "Real", "calculatedParameter", "fixed", "N/m", "Setpoint feedforward u_R = N_u r", None, (("N_u", 0, 0),)),
-        _par("u_max", "N", f"Force {_U_MAX_TEXT}", float(spec.u_max[0]), ("u_max", 0)),
+        _par("u_max", "N", f"Force {_U_MAX_TEXT}", _start(spec.u_max[0]), ("u_max", 0)),
         _par("anti_windup", None, _ANTI_WINDUP_TEXT, 1, ("anti_windup",), type_="Integer"),
-        _par("travel", "m", f"Travel of the position {_GOV_TRAVEL_TEXT}", math.inf, ("travel", 0)),
-        _par("du_max", "N/s", f"Force {_DU_MAX_TEXT}", math.inf, ("du_max", 0)),
+        _par("travel", "m", f"Travel of the position {_GOV_TRAVEL_TEXT}", NO_LIMIT, ("travel", 0)),
+        _par("du_max", "N/s", f"Force {_DU_MAX_TEXT}", NO_LIMIT, ("du_max", 0)),
     ]
     # the scalar interface has a diagonal Q and mode 2's Q_track shares q_pos and q_vel
     base = _problem_base(spec, "controller")
@@ -793,12 +812,14 @@ def _realism(spec, unit, su, iu, structured):
         name = lambda base, *i: names[(base,) + i]  # noqa: E731
     ou = [_exps(spec, u) for u in spec.output_units]
     rows = [_par(name("u_max", k), unit(iu[k]), f"Actuator limit: the force applied is u[{k + 1}] "
-                 f"clipped to +-u_max, > 0; INF: no limit (default)", float(spec.u_max[k]),
+                 f"clipped to +-u_max, > 0; 0: no limit (the default; INF means the same)",
+                 _start(spec.u_max[k]),
                  ("u_max", k)) for k in range(r)]
     rows += [_par(name("travel", i), unit(ou[i]), f"Travel of tracked output {i + 1} "
                   f"({spec.output_names[i]}): hard stops at +-travel, where the stage stops "
                   "dead (an inelastic contact, its velocity set to zero) and stays while pushed "
-                  "into the stop; > 0, INF: no stops", float(spec.travel[i]), ("travel", i))
+                  "into the stop; > 0; 0: no stops (INF means the same)", _start(spec.travel[i]),
+                  ("travel", i))
              for i in range(p)]
     extra, extra_travel = _extra(spec)
     # a further stop's unit: its state's, for a row on one state; else that of the state with
@@ -806,7 +827,8 @@ def _realism(spec, unit, su, iu, structured):
     eu = [su[int(np.argmax(np.abs(row)))] for row in extra]
     rows += [_par(name("travel", p + k), unit(eu[k]), f"Travel of stopped output {p + k + 1} "
                   f"(the spec's stops[{k}]: sum of P[{p + k + 1},j] x[j]): hard stops at +-travel, as "
-                  "for the tracked outputs; > 0, INF: no stops", float(extra_travel[k]),
+                  "for the tracked outputs; > 0; 0: no stops (INF means the same)",
+                  _start(extra_travel[k]),
                   ("travel", p + k)) for k in range(len(extra))]
     if structured:
         rows += [_par(name("P", i, j), unit(_combine((ou[i], 1), (su[j], -1))),

@@ -174,9 +174,9 @@ int model_exit_initialization(State *s, char *why, size_t len)
         }
     }
     memcpy(m->Bd, Bd, sizeof m->Bd);
-    source_values(s, &SRC_u_max, m->u_max);
-    source_values(s, &SRC_travel, m->travel);
-    source_values(s, &SRC_du_max, m->du_step);
+    limit_values(s, &SRC_u_max, m->u_max);           /* 0 or INF: none, as INFINITY */
+    limit_values(s, &SRC_travel, m->travel);
+    limit_values(s, &SRC_du_max, m->du_step);
     m->limited = 0;
     for (k = 0; k < NU; ++k) {
         m->du_step[k] *= Ts;

@@ -12,9 +12,9 @@ typedef struct {
     double Cp[NP * NX];                /* mode 3: the tracked outputs */
     double Um[NU * (NS + NW)];         /* the reference model's own command u_m = Um [s; w] */
     double Bd[NX * NU];                /* ZOH of B at Ts: the model's response to a clipped u_m */
-    double u_max[NU];                  /* command limits (INFINITY: none) */
+    double u_max[NU];                  /* command limits (INFINITY: none, a 0 parameter too) */
     double du_step[NU];                /* slew-rate limits times Ts: the largest change per sample */
-    double travel[NP];                 /* the model's output limits (INFINITY: none) */
+    double travel[NP];                 /* the model's output limits (INFINITY: none, a 0 parameter too) */
     int limited, anti_windup;          /* a finite limit or travel; conditional integration */
     /* the reference governor (law.py's _govern): the model's closed loop and its horizon, the
      * steady-state command and output per unit setpoint */

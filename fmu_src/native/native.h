@@ -25,7 +25,7 @@ typedef struct {
     int slot;                 /* index into State.R or State.I */
     int causality;
     double start;
-    int limit;                /* a limit (u_max, travel): may be +INF */
+    int limit;                /* a limit (u_max, du_max, travel): 0 or +INF is no limit */
 } VarInfo;
 
 /* An entry group of the design problem (a matrix, vector or scalar), row-major:
@@ -84,12 +84,15 @@ INTERNAL int model_restore(State *dst, const State *src, char *why, size_t len);
 /* Reading the design problem from the variables (fmi2_native.c) */
 INTERNAL void source_values(const State *s, const Source *src, double *out);
 INTERNAL double source_value(const State *s, const Source *src);
+/* source_values of a limit (u_max, du_max, travel), each entry that means no limit (0, +INF:
+ * plant.py's no_limit) as INFINITY: 0 and INF then give the same arithmetic, bit for bit. */
+INTERNAL void limit_values(const State *s, const Source *src, double *out);
 /* The name of the variable that sets entry k, or "<key>[i,j]" (1-based) for a fixed entry. */
 INTERNAL const char *entry_name(const Source *src, int k, char *buf, size_t len);
 /* x as parameters.py's num prints it: %.17g, and nan, inf, -inf whatever the C library. */
 INTERNAL const char *number(double x, char *buf, size_t len);
-/* Every Real parameter finite (a limit: > 0 or +INF)? Else 0 and "<name>: must be a finite
- * number, got <x>" (a limit: "<name>: must be a number > 0 or INF (no limit), got <x>"). */
+/* Every Real parameter finite (a limit: >= 0 or +INF)? Else 0 and "<name>: must be a finite
+ * number, got <x>" (a limit: "<name>: must be a number >= 0 (0 or INF: no limit), got <x>"). */
 INTERNAL int check_finite_parameters(const State *s, char *why, size_t len);
 /* The values of the inputs of src; 0 and "inputs must be finite, got ..." if one is not. */
 INTERNAL int read_inputs(const State *s, const Source *src, double *out, char *why, size_t len);

@@ -61,8 +61,8 @@ int model_exit_initialization(State *s, char *why, size_t len)
     source_values(s, &SRC_A, m->A);
     source_values(s, &SRC_B, m->B);
     source_values(s, &SRC_x0, m->x);
-    source_values(s, &SRC_u_max, m->u_max);
-    source_values(s, &SRC_travel, m->travel);
+    limit_values(s, &SRC_u_max, m->u_max);           /* 0 or INF: none, as INFINITY */
+    limit_values(s, &SRC_travel, m->travel);
     source_values(s, &SRC_P, m->P);
     source_values(s, &SRC_res, m->res);
     source_values(s, &SRC_gap, m->gap);

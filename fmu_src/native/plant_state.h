@@ -8,7 +8,7 @@ typedef struct {
     double h, Ad[NX * NX], Bd[NX * NU];/* ZOH of the latest step size */
     int have_zoh;
     /* beyond the linear model (plant.py's PlantStepper), read when initialization ends */
-    double u_max[NU];                  /* actuator limits (INFINITY: none) */
+    double u_max[NU];                  /* actuator limits (INFINITY: none, a 0 parameter too) */
     double travel[NSTOP], P[NSTOP * NX], rate[NSTOP * NX];   /* stops at |P x| = travel; rate = P A */
     double res[NX];                    /* sensor resolution (0: off) */
     int delay, head;                   /* measurement delay in steps; oldest entry of hist */

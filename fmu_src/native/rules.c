@@ -4,11 +4,12 @@
  * order, with the same messages, as rules.py's check():
  *
  *   1. the choices of the Integer parameters, in table order;
- *   2. every Real parameter finite (a limit: > 0 or +INF);
+ *   2. every Real parameter finite (a limit: >= 0 or +INF; 0 and INF mean no limit);
  *   3. the ranges of the Real keys, in table order, entry by entry;
  *   4. the LQ weights: diagonal entries in their range, off-diagonal ones within +-high,
  *      each matrix exactly symmetric;
- *   5. across parameters: the plant's initial state within its stops, |P[i,:] x0| <= travel[i].
+ *   5. across parameters: the plant's initial state within its stops, |P[i,:] x0| <= travel[i]
+ *      (a travel of 0 or INF: no stop).
  *
  * A refusal is "<variable>: <text>, got <value>" in why; nothing here knows FMI.
  */
@@ -76,7 +77,7 @@ static int within(const State *s, const Rule *r, char *why, size_t len)
         double pos = 0.0;
         for (j = 0; j < NX; ++j)
             if (P[i * NX + j] != 0.0) pos += P[i * NX + j] * x0[j];
-        if (fabs(pos) <= travel[i]) continue;
+        if (travel[i] == 0.0 || fabs(pos) <= travel[i]) continue;     /* 0 (or INF): no stop */
         names[0] = '\0';
         support = 0;
         for (j = 0; j < NX; ++j) {

@@ -21,6 +21,14 @@ void source_values(const State *s, const Source *src, double *out)
         out[k] = src->vr[k] >= 0 ? value_of(s, src->vr[k]) : src->base[k];
 }
 
+void limit_values(const State *s, const Source *src, double *out)
+{
+    int k;
+    source_values(s, src, out);
+    for (k = 0; k < src->rows * src->cols; ++k)
+        if (!(out[k] > 0.0 && out[k] < INFINITY)) out[k] = INFINITY;
+}
+
 double source_value(const State *s, const Source *src)
 {
     return src->vr[0] >= 0 ? value_of(s, src->vr[0]) : src->base[0];
@@ -49,7 +57,7 @@ int check_finite_parameters(const State *s, char *why, size_t len)
         double v = s->R[VARS[k].slot];
         if (VARS[k].type != 'R' || VARS[k].causality != CAUS_PARAMETER) continue;
         if (VARS[k].limit && (isnan(v) || v == -INFINITY)) {
-            snprintf(why, len, "%s: must be a number > 0 or INF (no limit), got %s", VARS[k].name,
+            snprintf(why, len, "%s: must be a number >= 0 (0 or INF: no limit), got %s", VARS[k].name,
                      number(v, x, sizeof x));
             return 0;
         }

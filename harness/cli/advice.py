@@ -20,23 +20,30 @@ def limit_notes(paths, params):
 
     def number(text):
         try:
-            return float(str(text).replace("INF", "inf"))
+            return float(str(text).replace("INF", "inf"))     # an older FMU's INF start
         except (TypeError, ValueError):
             return None
+
+    def limit_of(text):
+        """A u_max as a limit: its value, or INF for none (0 or INF, the FMUs' rule: a
+        limit's 0 is off); None if it is not a number."""
+        value = number(text)
+        return None if value is None else (value if 0 < value < math.inf else math.inf)
 
     c, p = values("controller"), values("plant")
     nonlinear = number(p.get("force_model")) == 1
     notes = []
     for name in sorted(k for k in p if k == "u_max" or k.startswith("u_max[")):
-        limit = number(p[name])
+        limit = limit_of(p[name])
         index = name[len("u_max"):]
         bias = number(p.get(f"F_bias{index}")) if nonlinear else None
         if bias is not None and (limit is None or bias < limit):
             limit, why = bias, f"plant.F_bias{index} (force_model 1: the pair's range)"
         else:
             why = f"plant.{name}"
-        told = number(c.get(name))
+        told = limit_of(c.get(name))
         if limit is not None and math.isfinite(limit) and told is not None and told > limit * (1 + 1e-12):
-            notes.append(f"{why} limits the force to +-{limit:g} but controller.{name} is {told:g}: "
+            said = f"{told:g}" if math.isfinite(told) else f"{number(c.get(name)):g} (no limit)"
+            notes.append(f"{why} limits the force to +-{limit:g} but controller.{name} is {said}: "
                          f"the controller does not know the limit (set --param controller.{name}={limit:g})")
     return notes

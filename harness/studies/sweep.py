@@ -82,6 +82,10 @@ def _value(base, text, where, kind="Real"):
         value = float(base) * float(text[1:]) if text.startswith("x") else float(text)
     except ValueError:
         raise ValueError(f"{where}: expected a number or xFACTOR, got {text!r}") from None
+    if text.startswith("x") and float(base) == 0.0:
+        # xF of a start of 0 is 0 whatever F (a limit's 0: no limit): every such run the same
+        raise ValueError(f"{where}: {text!r} scales the start value, which is 0 (a limit's 0: no "
+                         "limit): give the values themselves")
     if not math.isfinite(value):
         raise ValueError(f"{where}: expected a finite value, got {text!r}")
     return value

@@ -97,30 +97,38 @@ VALID = {
         "xm0_pos": ("lin", -2e-3, 2e-3), "xm0_vel": ("lin", -1e-2, 1e-2),
         "q_int_track": ("log", 1e6, 1e10), "switch_time": ("lin", 0.0, 0.1),
         "ramp_time": ("lin", 0.0, 0.1), "reset_band": ("lin", 0.005, 0.5),
-        "u_max": ("set", [float("inf"), 5.0, 20.0]), "anti_windup": ("set", [0, 1]),
-        "travel": ("set", [float("inf"), 2.5e-3, 1e-4]), "du_max": ("set", [float("inf"), 500.0, 5e4]),
+        "u_max": ("set", [0.0, float("inf"), 5.0, 20.0]), "anti_windup": ("set", [0, 1]),
+        "travel": ("set", [0.0, float("inf"), 2.5e-3, 1e-4]),
+        "du_max": ("set", [0.0, float("inf"), 500.0, 5e4]),
     },
     "plant": {
         "a11": _rel(0.8, 1.2), "a21": _rel(0.8, 1.2), "b2": _rel(0.8, 1.2),
         "x0_pos": ("lin", -2e-3, 2e-3), "x0_vel": ("lin", -1e-2, 1e-2),
-        "u_max": ("set", [float("inf"), 0.5]), "travel": ("set", [2.5e-3, 1e-4, float("inf")]),
+        "u_max": ("set", [0.0, float("inf"), 0.5]),
+        "travel": ("set", [2.5e-3, 1e-4, 0.0, float("inf")]),
     },
     "generic": {},
 }
 NAN, INF = float("nan"), float("inf")
-#: Limits: +INF (no limit) is valid, their start value.
+#: Limits: 0 (their start value when off) and +INF both mean no limit, and are valid; a
+#: negative value, -INF and NaN are not.
 LIMITS = {"u_max", "travel", "du_max"}
+
+
+def limit_off(value):
+    """Whether a limit's value means no limit (0 or +INF), the documented rule."""
+    return value == 0.0 or value == INF
 #: Known-invalid values: fmi2ExitInitializationMode must return fmi2Error.
 INVALID = {
     "controller": {
         "r_u": [-1.0, 0.0], "Ts": [0.0, -2e-4, NAN, 1e4], "mode": [7, -1, 4], "design": [2],
         "q_pos": [-1.0], "q_vel": [-1.0], "reset_band": [0.0, 1.5], "switch_time": [-1.0],
         "ramp_time": [-1.0], "q_int": [NAN, INF], "a21": [NAN, -INF], "xm0_pos": [NAN],
-        "u_max": [0.0, -5.0, NAN, -INF], "anti_windup": [2, -1], "travel": [0.0, -1e-3, NAN, -INF],
-        "du_max": [0.0, -1.0, NAN, -INF],
+        "u_max": [-5.0, NAN, -INF], "anti_windup": [2, -1], "travel": [-1e-3, NAN, -INF],
+        "du_max": [-1.0, NAN, -INF],
     },
     "plant": {"a21": [NAN, INF], "b2": [NAN], "x0_pos": [INF, NAN], "x0_vel": [-INF],
-              "u_max": [0.0, -1.0, NAN], "travel": [0.0, -1e-3, NAN, -INF], "delay": [-1, 1001],
+              "u_max": [-1.0, NAN], "travel": [-1e-3, NAN, -INF], "delay": [-1, 1001],
               "force_model": [2, -1], "res_pos": [-1e-9, INF], "gap": [0.0, INF], "F_bias": [-1.0]},
     "generic": {},
 }
@@ -339,7 +347,7 @@ class Judge:
             # across parameters (rules.py's "within"): the start within the stops
             x0, travel = self.value_of("x0_pos"), self.value_of("travel")
             if (isinstance(x0, float) and isinstance(travel, float) and math.isfinite(x0)
-                    and not math.isnan(travel) and abs(x0) > travel):
+                    and not math.isnan(travel) and not limit_off(travel) and abs(x0) > travel):
                 bad.append("x0_pos")
 
         def go(res):
@@ -563,7 +571,8 @@ class Judge:
                       [self.value_of("a21"), self.value_of("a22")]], dtype=float)
         B = np.array([self.value_of("b1"), self.value_of("b2")], dtype=float)
         u_max = self.value_of("u_max")
-        u = inputs["u"] if u_max is None or not math.isfinite(inputs["u"]) else min(max(inputs["u"], -u_max), u_max)
+        u = inputs["u"] if u_max is None or limit_off(u_max) or not math.isfinite(inputs["u"]) \
+            else min(max(inputs["u"], -u_max), u_max)
         w = u + inputs["d"]
         noise = np.array([inputs["n_pos"], inputs["n_vel"]])
         either = lambda why, x=None: Expect(  # noqa: E731
@@ -592,7 +601,7 @@ class Judge:
         if not np.all(np.isfinite(xn)):
             return self._err("refusal", "state not finite after the step")
         travel = self.value_of("travel")
-        if travel is not None and math.isfinite(travel) and abs(xn[0]) >= travel:
+        if travel is not None and not limit_off(travel) and math.isfinite(travel) and abs(xn[0]) >= travel:
             # a hard stop: at +-travel and at rest there (x_vel = dx/dt - a11 x = -a11 x)
             pos = math.copysign(travel, xn[0])
             xn = np.array([pos, -A[0, 0] * pos / A[0, 1]]) if A[0, 1] != 0 else np.array([pos, xn[1]])
