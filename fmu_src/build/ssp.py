@@ -33,7 +33,8 @@ def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_ti
     unconnected input connector with an UnboundLocalError); the step size is
     an OpenModelica annotation (OMSimulator; it reads only the first
     annotation of a system, so this one comes first) and an OSP one
-    (libcosim), the stop time the DefaultExperiment.
+    (libcosim), the stop time the DefaultExperiment (with OMSimulator's result-file annotation:
+    without it OMSimulator warns of deprecated content).
     """
     for prefix, uri in (("ssd", SSD), ("ssc", SSC), ("ssv", SSV), ("osp", OSP), ("oms", OMS)):
         ET.register_namespace(prefix, uri)
@@ -82,7 +83,17 @@ def write_ssp(path, name, fmus, connections, parameters, step_size=2e-4, stop_ti
     ann = ET.SubElement(annotations, q(SSC, "Annotation"), type="com.opensimulationplatform")
     algo = ET.SubElement(ann, q(OSP, "Algorithm"))
     ET.SubElement(algo, q(OSP, "FixedStepAlgorithm"), baseStepSize=repr(step_size))
-    ET.SubElement(root, q(SSD, "DefaultExperiment"), startTime="0", stopTime=repr(stop_time))
+    experiment = ET.SubElement(root, q(SSD, "DefaultExperiment"), startTime="0",
+                               stopTime=repr(stop_time))
+    # OMSimulator warns "Wrong/deprecated content detected" on a DefaultExperiment without its
+    # vendor annotation (Model.cpp takes a missing ssc:Annotation for the old ssd:Annotation);
+    # this is the one it writes itself: the result file, every step logged, its buffer size
+    sim = ET.SubElement(ET.SubElement(ET.SubElement(ET.SubElement(
+        experiment, q(SSD, "Annotations")), q(SSC, "Annotation"), type="org.openmodelica"),
+        q(OMS, "Annotations")), q(OMS, "SimulationInformation"))
+    sim.set("resultFile", f"{name}_res.mat")
+    sim.set("loggingInterval", "0")
+    sim.set("bufferSize", "10")
     ET.indent(root)
     with Archive(path) as z:
         z.add("SystemStructure.ssd", ET.tostring(root, encoding="UTF-8", xml_declaration=True))
