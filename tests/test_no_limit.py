@@ -71,6 +71,12 @@ def test_every_real_start_value_and_ssp_value_is_finite(fmu_dir, spec_dir):
     for path in ssps:
         with zipfile.ZipFile(path) as z:
             root = ET.fromstring(z.read("SystemStructure.ssd"))
+            # the DefaultExperiment has OMSimulator's vendor annotation (without it, OMSimulator
+            # warns "Wrong/deprecated content detected" on loading)
+            ssd, ssc = "{http://ssp-standard.org/SSP1/SystemStructureDescription}", \
+                "{http://ssp-standard.org/SSP1/SystemStructureCommon}"
+            ann = root.find(f"{ssd}DefaultExperiment/{ssd}Annotations/{ssc}Annotation")
+            assert ann is not None and ann.get("type") == "org.openmodelica", path.name
             for real in root.iter(f"{SSV}Real"):
                 checked += 1
                 if not _finite_text(real.get("value")):
