@@ -144,6 +144,24 @@ def test_a_failed_build_leaves_nothing_and_names_the_reason(tmp_path, capsys):
     assert not out.exists() or not any(out.iterdir())
 
 
+def test_a_step_refused_mid_run_says_the_fmus_reason_and_keeps_the_rows(capsys, fmu_dir, tmp_path):
+    """A plant made unstable, without stops, diverges until the controller refuses a step (its
+    command is not finite): one line with the FMU's reason, exit 1; the rows before it, the
+    metrics with the failure as status, PARTIAL.txt with the same reason. Values too large
+    for any axis leave the figure out and say so, instead of a plotting traceback."""
+    out = tmp_path / "o"
+    status, _, err = step(capsys, fmu_dir, out, "--param", "plant.travel=0", "--param", "plant.b2=0.5",
+                          duration="60")
+    assert status == 1 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert "fmi2DoStep returned fmi2Error" in err and "is not finite" in err
+    reason = err.split(": ", 1)[1].strip()
+    assert reason in (out / PARTIAL).read_text()
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == f"failed: {reason}"
+    assert len((out / "result.csv").read_text().splitlines()) > 1000
+    assert (out / "response.png").exists() or metrics["figure"].startswith("response.png not drawn")
+
+
 # -- interruptions ----------------------------------------------------------------------------
 
 def _interrupt(argv, sig, cwd, after=4.0, group=False):

@@ -33,6 +33,7 @@ parser and its run function; :mod:`.options` (argument types, the shared options
 :mod:`.checks` (before a run), :mod:`.advice`, :mod:`.output` (what a run writes and prints).
 """
 
+import os
 import sys
 from pathlib import Path
 
@@ -102,4 +103,10 @@ def _main(argv, prog):
     except KeyboardInterrupt:
         print(f"{prog}: interrupted by SIGINT", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 (one line, as for every failure: a bug of ours)
+        if os.environ.get("MULTISCALE_FMU_TRACEBACK"):
+            raise
+        print(f"{prog}: internal error: {type(exc).__name__}: {exc} (please report it; "
+              "MULTISCALE_FMU_TRACEBACK=1 shows where)", file=sys.stderr)
+        return 1
     return status or 0

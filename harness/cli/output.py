@@ -1,6 +1,9 @@
 """What a run writes and prints: ``result.csv``, ``metrics.json``, ``response.png`` and the
 table of metrics per setpoint segment and load event."""
 
+import warnings
+
+import numpy as np
 
 from ..runtime.files import write_json, write_table
 from ..runtime.interrupts import Interrupted
@@ -63,7 +66,14 @@ def write_run(out, result, sc, write_csv=True, note="", failure=None, manifest=N
         heading = title(sc, getattr(result, "units", None) or SCALAR_UNITS, label) + note
         if not status.startswith("failed") and status != "ok":
             heading += f" [{status}]"
-        plot_responses(out / "response.png", [(label, result)], sc.amplitude, heading, sc.loads)
+        try:
+            with warnings.catch_warnings(), np.errstate(all="ignore"):
+                warnings.simplefilter("ignore", RuntimeWarning)
+                plot_responses(out / "response.png", [(label, result)], sc.amplitude, heading,
+                               sc.loads)
+        except (OverflowError, ValueError) as exc:     # a diverged run: values beyond any axis
+            metrics["figure"] = f"response.png not drawn: {type(exc).__name__}: {exc}"
+            write_json(out / "metrics.json", metrics)
     if manifest is not None:
         manifest.add_run(label, sc, fmus or {}, getattr(result, "parameters", {}), status,
                          folder=str(out))
