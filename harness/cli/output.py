@@ -9,7 +9,7 @@ from ..runtime.files import write_json, write_table
 from ..runtime.interrupts import Interrupted
 from ..runtime.master import RunError
 from ..runtime.manifest import run_label
-from ..runtime.scenario import (LABELS, MODES, scenario_paths, segment_metrics, simulate,
+from ..runtime.scenario import (scenario_paths, segment_metrics, simulate,
                                  window_metrics)
 from ..runtime.status import run_status, status_text
 
@@ -25,7 +25,7 @@ def label_of(sc, result):
     values = getattr(result, "parameters", None)
     if not values:
         return sc.label()
-    return run_label({v: LABELS[k] for k, v in MODES.items()}, values, pair=bool(sc.pair))
+    return run_label(values, pair=bool(sc.pair))
 
 
 def title(sc, units, label=None):

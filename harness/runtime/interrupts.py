@@ -12,7 +12,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "handled", "deferred", "check", "pending", "CHUNK", "name"]
+__all__ = ["Interrupted", "handled", "deferred", "check", "pending", "CHUNK", "name", "children_ignore_sigint"]
 
 #: Most communication steps between two looks at a pending signal.
 CHUNK = 2048
@@ -87,3 +87,23 @@ def check(where="", partial=None):
     """Raise :class:`Interrupted` if a signal is pending."""
     if _state["pending"] is not None:
         raise Interrupted(_state["pending"], where, partial)
+
+
+@contextmanager
+def children_ignore_sigint():
+    """Processes started in the block ignore SIGINT (the disposition SIG_IGN is inherited
+    across exec: a Ctrl-C reaches the whole process group, and this process ends them), and
+    a SIGINT that comes meanwhile is not lost: it is blocked in this thread too, and Linux
+    keeps a blocked signal pending even while it is ignored, so it reaches this process's
+    handler when the block ends."""
+    if threading.current_thread() is not threading.main_thread() or \
+            not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)

@@ -19,6 +19,8 @@ from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
 
+from ...control.law import MODE_TABLE
+
 from .files import write_json
 from .fmu import model_description
 
@@ -80,12 +82,13 @@ def start_values(path):
     return out
 
 
-def run_label(mode_names, parameters, pair=False):
-    """The label of a run from the values it ran with: the controller's mode by name, and for
-    the scalar controller its integral weight (``multiscale (q_int = 1e+12)``)."""
+def run_label(parameters, pair=False):
+    """The label of a run from the values it ran with: the controller's mode by its label (the
+    control core's table), and for the scalar controller its integral weight
+    (``multiscale (q_int = 1e+12)``)."""
     controller = parameters.get("controller", {})
     mode = controller.get("mode")
-    name = mode_names.get(mode, f"mode {mode}")
+    name = MODE_TABLE[mode][1] if mode in MODE_TABLE else f"mode {mode}"
     if pair or "q_int" not in controller:
         return name
     return f"{name} (q_int = {controller['q_int']:g})"

@@ -16,7 +16,7 @@ from typing import Callable, Optional
 
 from ..runtime.files import write_columns
 from ..runtime.manifest import run_label
-from ..runtime.scenario import (LABELS, MODES, Scenario, scenario_paths, segment_metrics, simulate,
+from ..runtime.scenario import (Scenario, scenario_paths, segment_metrics, simulate,
                                 window_metrics)
 from ..runtime.status import run_status, status_text
 
@@ -30,7 +30,7 @@ def record(manifest, sc, result, fmu_dir):
     except (ValueError, IndexError):       # no step to measure (regulation, a start on target)
         metrics, segments = {}, []
     status = status_text(run_status(sc, result, metrics, segments))
-    label = run_label({v: LABELS[k] for k, v in MODES.items()}, result.parameters, bool(sc.pair))
+    label = run_label(result.parameters, bool(sc.pair))
     manifest.add_run(label, sc, scenario_paths(sc, fmu_dir), result.parameters, status)
 
 

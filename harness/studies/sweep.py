@@ -32,16 +32,13 @@ import json
 import logging
 import math
 import os
-import signal
-import threading
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..runtime.interrupts import Interrupted
+from ..runtime.interrupts import Interrupted, children_ignore_sigint
 from ..runtime.progress import Progress
 
 __all__ = ["RunSpec", "grid_runs", "monte_carlo_runs", "run_one", "run_batch", "run_sweep", "robustness_runs",
@@ -278,7 +275,7 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
             else:
                 # the workers never see SIGINT (a Ctrl-C reaches the whole process group: this
                 # process ends the sweep and closes them) and log nothing below critical
-                with _sigint_blocked():
+                with children_ignore_sigint():
                     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
                                            threads_per_worker=1, processes=True,
                                            dashboard_address=":0", silence_logs=logging.CRITICAL)
@@ -317,25 +314,6 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
         if cluster is not None:
             cluster.close()
     return read_runs(path)
-
-
-@contextmanager
-def _sigint_blocked():
-    """Processes started in the block ignore SIGINT (the disposition SIG_IGN is inherited
-    across exec), and a SIGINT that comes meanwhile is not lost: it is blocked in this thread
-    too, and Linux keeps a blocked signal pending even while it is ignored, so it reaches this
-    process's handler when the block ends."""
-    if threading.current_thread() is not threading.main_thread() or \
-            not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, handler)
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def percentiles(rows, metric, mode):
