@@ -30,7 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="session")
 def fmi3_dir(tmp_path_factory):
-    """The paper's native FMUs as FMI 3.0 co-simulation FMUs (build --fmi 3), linux only."""
+    """The paper's FMUs, both flavours, as FMI 3.0 co-simulation FMUs (build --fmi 3 --native),
+    linux only."""
     out = tmp_path_factory.mktemp("fmi3_fmus")
-    build(out, python=False, fmi_version="3.0", win64=False)
+    build(out, native=True, fmi_version="3.0", win64=False)
     return out

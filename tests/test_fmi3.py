@@ -254,9 +254,7 @@ def test_fmi3_binary_needs_only_libc_and_exports_only_fmi3(folders, tmp_path):
     assert all(n.startswith("fmi3") for n in names) and len(names) == 75, sorted(names)
 
 
-def test_build_refuses_fmi3_python_flavour_and_mixed_folders(folders):
-    with pytest.raises(BuildError, match="the Python flavour has no FMI 3.0 binding yet"):
-        build(folders["paper", "3.0"], python=True, fmi_version="3.0")
+def test_build_refuses_mixed_folders(folders):
     with pytest.raises(BuildError, match="one folder holds one FMI version"):
         build(folders["paper", "3.0"], python=False, fmi_version="2.0")
     with pytest.raises(BuildError, match="fmi_version"):
@@ -273,7 +271,7 @@ def test_build_command_takes_fmi():
         p.parse_args(["build", "--fmi", "4"])
 
 
-def test_build_command_fmi3_builds_the_native_flavour(monkeypatch, tmp_path, capsys):
+def test_build_command_fmi3_builds_the_flavours_fmi2_builds(monkeypatch, tmp_path, capsys):
     import multiscale_fmu.build as build_module
     from multiscale_fmu.harness.cli import main
 
@@ -281,7 +279,10 @@ def test_build_command_fmi3_builds_the_native_flavour(monkeypatch, tmp_path, cap
     monkeypatch.setattr(build_module, "build", lambda out, **kw: calls.append(kw) or [])
     assert main(["build", "--fmi", "3", "--out", str(tmp_path)], prog="build_fmu.py") in (0, None)
     assert main(["build", "--out", str(tmp_path)], prog="build_fmu.py") in (0, None)
-    assert [(c["fmi_version"], c["python"]) for c in calls] == [("3.0", False), ("2.0", True)]
+    assert main(["--flavour", "native", "build", "--fmi", "3", "--out", str(tmp_path)],
+                prog="build_fmu.py") in (0, None)
+    assert [(c["fmi_version"], c["python"], c["native"]) for c in calls] == [
+        ("3.0", True, False), ("2.0", True, False), ("3.0", False, False)]
 
 
 def test_debug_logging_categories(folders):

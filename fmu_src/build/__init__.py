@@ -91,15 +91,12 @@ def build(out_dir, native=False, spec=None, win64=None, python=True, report=None
     binary of the native FMUs (default: when mingw-w64 is installed). ``report``: a callable
     given one line per finished stage (``[3/10] smoke-ran MaglevPlant.fmu``), the build's
     progress. ``fmi_version``: "2.0" (the default) or "3.0": one folder holds one FMI version, in
-    the same file names; FMI 3.0 is built for the native flavour alone (``python=False``; with
-    ``python=True`` a BuildError) and without SSP archives.
+    the same file names; FMI 3.0 without SSP archives (both flavours: the Python flavour's FMI 3.0
+    binding is its own C layer over its FMI 2.0 shim).
     """
     fmi_version = {"2": "2.0", "3": "3.0"}.get(str(fmi_version), str(fmi_version))
     if fmi_version not in FMI_VERSIONS:
         raise BuildError(f"fmi_version must be one of {', '.join(FMI_VERSIONS)}, got {fmi_version!r}")
-    if fmi_version == "3.0" and python:
-        raise BuildError("the Python flavour has no FMI 3.0 binding yet: build FMI 3.0 with "
-                         "python=False (the native flavour)")
     (controller, plant), raw = _interfaces(spec)
     native = native or spec is not None or not python
     final = Path(out_dir).resolve()
@@ -145,11 +142,12 @@ def _build_into(out_dir, tmp, controller, plant, raw, spec, native, python, win6
         table.write_text(variable_table(iface))
         built.append(table)
     if python:
-        from .python_fmu import build_python_fmu, compile_shim
+        from .python_fmu import build_python_fmu, build_python_fmu3, compile_shim
 
         shim = compile_shim(tmp)
+        make = build_python_fmu3 if fmi3 else build_python_fmu
         for iface in (controller, plant):
-            fmu = _validate(build_python_fmu(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
+            fmu = _validate(make(iface, raw, out_dir, Path(tmp) / iface.kind, shim))
             done("built and validated", fmu)
             built.append(fmu)
             pairs.setdefault("", {})[iface.kind] = fmu

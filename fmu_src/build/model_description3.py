@@ -78,17 +78,23 @@ def clocked_vrs(iface):
     return sorted(vr for key in CLOCKED_KEYS for vr in iface.vrs(key) if vr is not None)
 
 
-def model_description3(iface, guid, version):
-    """modelDescription.xml (bytes), FMI 3.0, of ``iface``'s native FMU ``<identifier>Native``
-    (``guid``: its instantiationToken, also in the binary's model.h)."""
-    ident = iface.model_identifier + "Native"
+def model_description3(iface, guid, version, flavour="native"):
+    """modelDescription.xml (bytes), FMI 3.0, of ``iface``'s FMU in ``flavour``: the native
+    ``<identifier>Native`` or the Python ``<identifier>`` (``guid``: its instantiationToken, also
+    in the binary's generated header). The flavours differ only in ``needsExecutionTool`` (the
+    Python flavour needs a Python with numpy and scipy) and the description."""
+    if flavour not in ("python", "native"):
+        raise ValueError(f"flavour must be python or native, got {flavour!r}")
+    native = flavour == "native"
+    ident = iface.model_identifier + ("Native" if native else "")
     for reserved in (TIME_NAME, CLOCK_NAME):
         if any(v.name == reserved for v in iface.variables):
             raise BuildError(f"{ident}: a variable is named {reserved!r}, the name of the FMI 3.0 "
                              f"FMU's {'independent variable' if reserved == TIME_NAME else 'Clock'}")
     clocked = clocked_vrs(iface)
     clock_vr = len(iface.variables) + 1
-    description = iface.description + " (native C, designs when initialization ends)"
+    description = iface.description + (" (native C, designs when initialization ends)" if native
+                                       else " (Python, pythonfmu behind an FMI 3.0 binding of its own)")
     if clocked:
         description += (
             "; its sampling is the input Clock sample, fixed periodic with the interval Ts (a fixed "
@@ -102,7 +108,7 @@ def model_description3(iface, guid, version):
         "generationDateAndTime": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "variableNamingConvention": "structured"})
     ET.SubElement(root, "CoSimulation", {
-        "modelIdentifier": ident, "needsExecutionTool": "false",
+        "modelIdentifier": ident, "needsExecutionTool": "false" if native else "true",
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
         "providesDirectionalDerivatives": "false", "providesAdjointDerivatives": "false",
@@ -113,7 +119,7 @@ def model_description3(iface, guid, version):
         "providesEvaluateDiscreteStates": "false"})
     if clocked:
         ET.SubElement(root, "ScheduledExecution", {
-            "modelIdentifier": ident, "needsExecutionTool": "false",
+            "modelIdentifier": ident, "needsExecutionTool": "false" if native else "true",
             "canBeInstantiatedOnlyOncePerProcess": "false",
             "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
             "providesDirectionalDerivatives": "false", "providesAdjointDerivatives": "false",

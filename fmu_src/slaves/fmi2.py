@@ -133,7 +133,10 @@ class TableSlave(Fmi2Slave):
             bad = next(vr for vr in vrs if vr not in self._reals)
             self.refuse(f"fmi2GetReal: {bad} is not the value reference of a Real")
             return [0.0] * len(vrs)
-        if self.in_initialization and not self._computed.isdisjoint(vrs):
+        # in Initialization Mode, and before it (FMI 3.0's Instantiated: the FMI 3.0 binding reads
+        # there; the FMI 2.0 shim has no getters in that state), from the current parameters
+        previewing = self.in_initialization or (not self.initialized and self.failure is None)
+        if previewing and not self._computed.isdisjoint(vrs):
             try:
                 self.model.initialize(commit=False)   # the initial unknowns from the parameters
             except Exception as exc:  # an escaping exception would be fmi2Fatal

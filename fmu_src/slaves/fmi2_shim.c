@@ -684,6 +684,26 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     return settle(S(c), inner.fmi2SetString(S(c)->c, vr, n, v));
 }
 
+/* The one function of the shim that is not FMI 2.0's, for the Python flavour's FMI 3.0 binding
+ * (fmi3_python.c): the getters in state instantiated, where FMI 3.0 has them and FMI 2.0 has not.
+ * `type`: 'R' (fmi2Real values), 'I' (fmi2Integer) or 'B' (fmi2Boolean). The slave computes
+ * outputs and calculated parameters from the current parameters, as in Initialization Mode. */
+__attribute__((visibility("default")))
+fmi2Status msfmu_get_instantiated(fmi2Component c, char type, const fmi2ValueReference vr[], size_t n,
+                                  void *v)
+{
+    if (!c) return fmi2Error;
+    if (S(c)->machine != ST_INSTANTIATED)
+        return refuse(S(c), "msfmu_get_instantiated: not allowed in state %s", FMI2_STATE_NAME(S(c)->machine));
+    pin_thread();
+    S(c)->worst = fmi2OK;
+    NULL_ARRAYS(msfmu_get_instantiated, n, vr, v);
+    if (type == 'R') return settle(S(c), inner.fmi2GetReal(S(c)->c, vr, n, (fmi2Real *)v));
+    if (type == 'I') return settle(S(c), inner.fmi2GetInteger(S(c)->c, vr, n, (fmi2Integer *)v));
+    if (type == 'B') return settle(S(c), inner.fmi2GetBoolean(S(c)->c, vr, n, (fmi2Boolean *)v));
+    return refuse(S(c), "msfmu_get_instantiated: type %c is not R, I or B", type);
+}
+
 /* ---- FMU state: pythonfmu's, wrapped with the machine state ----------------------- */
 
 static ShimState *shim_state(fmi2FMUstate state)

@@ -17,9 +17,9 @@ def add_parsers(add):
                    "flavours")
     b.add_argument("--out", default="artifacts", help="output folder (default ./artifacts)")
     b.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version of the FMUs "
-                   "(default 2): 3 builds FMI 3.0 co-simulation FMUs of the native flavour alone "
-                   "(the Python flavour has no FMI 3.0 binding yet), without SSP archives; one "
-                   "--out folder holds one FMI version")
+                   "(default 2): 3 builds FMI 3.0 co-simulation FMUs (the controller's sampling an input "
+                   "Clock), of the flavours chosen as for 2, without SSP archives; one --out folder "
+                   "holds one FMI version")
     b.set_defaults(run=run)
 
 
@@ -46,7 +46,7 @@ def run(args):
     try:
         fmi3 = args.fmi == "3"
         for fmu in build(args.out, native=args.native, spec=spec_file(args.spec),
-                         python=args.flavour == "python" and not fmi3,
+                         python=args.flavour == "python",
                          report=lambda line: print(f"build: {line}", file=sys.stderr, flush=True),
                          fmi_version="3.0" if fmi3 else "2.0"):
             print(f"built {fmu}")

@@ -67,12 +67,6 @@
 #include "fmi3_states.h"
 #include "fmi2_checksum.h"
 
-/* The log categories of modelDescription.xml, one bit each. */
-enum { LOG_WARNING = 1, LOG_DISCARD = 2, LOG_ERROR = 4, LOG_FATAL = 8, LOG_ALL = 16 };
-static const char *const CATEGORIES[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
-                                         "logStatusFatal", "logAll"};
-#define N_CATEGORIES 5
-#define ALL_CATEGORIES (LOG_WARNING | LOG_DISCARD | LOG_ERROR | LOG_FATAL | LOG_ALL)
 
 typedef struct {
     State st;
@@ -110,73 +104,10 @@ typedef struct {
 #define VR_SAMPLE ((fmi3ValueReference)-1)
 #endif
 
-/* Hand `text` to the logger: "#" escaped as "##", status's category, if that category is on. */
-static void emit(fmi3LogMessageCallback log, fmi3InstanceEnvironment env, int categories,
-                 fmi3Status status, const char *text)
-{
-    char escaped[2500];
-    size_t i, j = 0;
-    int category = status == fmi3Warning ? 0 : status == fmi3Discard ? 1 : status == fmi3Error ? 2
-                   : status == fmi3Fatal ? 3 : 4;
-    if (!log || !(categories & (1 << category))) return;
-    for (i = 0; text[i] && j + 2 < sizeof escaped; ++i) {
-        if (text[i] == '#') escaped[j++] = '#';
-        escaped[j++] = text[i];
-    }
-    escaped[j] = '\0';
-    log(env, status, CATEGORIES[category], escaped);
-}
+#define MACHINE(in) ((in)->st.machine)
+#define FAILURE(in) ((in)->st.failure)
+#include "fmi3_helpers.h"
 
-static void say(Instance *in, fmi3Status status, const char *fmt, ...)
-{
-    char text[1200];
-    va_list args;
-    va_start(args, fmt);
-    vsnprintf(text, sizeof text, fmt, args);
-    va_end(args);
-    emit(in->log, in->env, in->categories, status, text);
-}
-
-/* Refuse a call: log "<instance>: <why>", keep why, enter the error state. */
-static fmi3Status fail(Instance *in, const char *why)
-{
-    in->st.machine = ST_ERROR;
-    snprintf(in->st.failure, sizeof in->st.failure, "%s", why);
-    say(in, fmi3Error, "%s: %s", in->name, why);
-    return fmi3Error;
-}
-
-static fmi3Status failf(Instance *in, const char *fmt, ...)
-{
-    char why[sizeof in->st.failure];
-    va_list args;
-    va_start(args, fmt);
-    vsnprintf(why, sizeof why, fmt, args);
-    va_end(args);
-    return fail(in, why);
-}
-
-/* The state machine: may `function` be called now? */
-static int allowed(Instance *in, const char *function, int mask)
-{
-    if (in->st.machine & mask) return 1;
-    if (in->st.machine == ST_ERROR && in->st.failure[0]) {
-        char before[sizeof in->st.failure];
-        snprintf(before, sizeof before, "%s", in->st.failure);
-        failf(in, "%s: not allowed in state error (the instance failed before: %.400s)",
-              function, before);
-        snprintf(in->st.failure, sizeof in->st.failure, "%s", before);   /* the first reason stays */
-    } else
-        failf(in, "%s: not allowed in state %s", function, FMI3_STATE_NAME(in->st.machine));
-    return 0;
-}
-
-#define BEGIN_MASK(function, mask)                                 \
-    Instance *in = (Instance *)instance;                           \
-    if (!in) return fmi3Error;                                     \
-    if (!allowed(in, #function, mask)) return fmi3Error
-
-#define BEGIN(function) BEGIN_MASK(function, MASK_##function)
 
 static void defaults(State *s)
 {
@@ -196,54 +127,6 @@ static int find(fmi3ValueReference vr, char type)
 {
     if (vr >= (fmi3ValueReference)N_VARS || VARS[vr].type != type) return -1;
     return VARS[vr].slot;
-}
-
-/* The arrays of a getter or setter: not NULL, one value per value reference. */
-static int arrays(Instance *in, const char *function, const void *vr, size_t nvr, const void *v,
-                  size_t nv)
-{
-    if (nvr && (!vr || !v)) {
-        failf(in, "%s: NULL arrays for %zu values", function, nvr);
-        return 0;
-    }
-    if (nv != nvr) {
-        failf(in, "%s: nValues = %zu, expected %zu (every variable of this FMU is a scalar)",
-              function, nv, nvr);
-        return 0;
-    }
-    return 1;
-}
-
-/* ---- the controller's Clock `sample` ------------------------------------------------- */
-
-/* Refuse vr as a Clock: name what it is. */
-static fmi3Status not_a_clock(Instance *in, const char *function, fmi3ValueReference vr)
-{
-    if (!HAS_CLOCK)
-        return failf(in, "%s: %u is not the value reference of a Clock (this FMU has no clocks)",
-                     function, vr);
-    if (vr < (fmi3ValueReference)N_VARS || vr == VR_TIME)
-        return failf(in, "%s: %u is %s, not a Clock (this FMU's Clock is sample, value reference %u)",
-                     function, vr, vr == VR_TIME ? "time" : VARS[vr].name, VR_SAMPLE);
-    return failf(in, "%s: %u is not the value reference of a Clock (this FMU's Clock is sample, "
-                 "value reference %u)", function, vr, VR_SAMPLE);
-}
-
-/* The value references and values of a Clock function: not NULL, every one sample. */
-static int clock_arrays(Instance *in, const char *function, const fmi3ValueReference vr[],
-                        size_t nvr, const void *a, const void *b)
-{
-    size_t k;
-    if (nvr && (!vr || !a || !b)) {
-        failf(in, "%s: NULL arrays for %zu Clocks", function, nvr);
-        return 0;
-    }
-    for (k = 0; k < nvr; ++k)
-        if (!HAS_CLOCK || vr[k] != VR_SAMPLE) {
-            not_a_clock(in, function, vr[k]);
-            return 0;
-        }
-    return 1;
 }
 
 #if HAS_CLOCK
@@ -309,25 +192,10 @@ static int is_clocked(fmi3ValueReference vr) { (void)vr; return 0; }
 
 /* ---- lifecycle --------------------------------------------------------------- */
 
-const char *fmi3GetVersion(void) { return fmi3Version; }
+#include "fmi3_generic.h"
 
-/* Log before an instance exists (only if loggingOn: FMI 3.0 calls no logger otherwise). */
-static fmi3Instance refuse(fmi3LogMessageCallback log, fmi3InstanceEnvironment env,
-                           fmi3Boolean loggingOn, const char *why)
-{
-    emit(log, env, loggingOn ? ALL_CATEGORIES : 0, fmi3Error, why);
-    return NULL;
-}
 
-fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
-                                          fmi3String resourcePath, fmi3Boolean visible,
-                                          fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
-                                          fmi3LogMessageCallback logMessage)
-{
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible;
-    return refuse(logMessage, env, loggingOn, "fmi3InstantiateModelExchange: this FMU is for "
-                  "co-simulation only (modelDescription.xml has no <ModelExchange>)");
-}
+
 
 static Instance *make(fmi3String instanceName, fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
                       fmi3LogMessageCallback logMessage, int interface, int event_mode_used)
@@ -400,33 +268,6 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
 
 void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
 
-fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[])
-{
-    size_t k;
-    int c, on = 0;
-    BEGIN(fmi3SetDebugLogging);
-    if (!loggingOn) {
-        in->categories = 0;
-        return fmi3OK;
-    }
-    if (nCategories == 0) {
-        in->categories = ALL_CATEGORIES;
-        return fmi3OK;
-    }
-    if (!categories) return failf(in, "fmi3SetDebugLogging: NULL categories for %zu categories", nCategories);
-    for (k = 0; k < nCategories; ++k) {
-        for (c = 0; c < N_CATEGORIES; ++c)
-            if (categories[k] && strcmp(categories[k], CATEGORIES[c]) == 0) break;
-        if (c == N_CATEGORIES)
-            return failf(in, "fmi3SetDebugLogging: %.100s is not a log category of this FMU "
-                         "(logStatusWarning, logStatusDiscard, logStatusError, logStatusFatal, "
-                         "logAll)", categories[k] ? categories[k] : "NULL");
-        on |= 1 << c;
-    }
-    in->categories = on;
-    return fmi3OK;
-}
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
@@ -526,18 +367,6 @@ fmi3Status fmi3Reset(fmi3Instance instance)
     return fmi3OK;
 }
 
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
-{
-    BEGIN(fmi3EnterConfigurationMode);
-    return fail(in, "fmi3EnterConfigurationMode: this FMU has no structural parameters (the "
-                "standard allows Configuration Mode only then)");
-}
-
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
-{
-    BEGIN(fmi3ExitConfigurationMode);  /* only in (Re)Configuration Mode, never entered */
-    return fmi3OK;
-}
 
 /* ---- variables ----------------------------------------------------------------- */
 
@@ -699,66 +528,6 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return fmi3OK;
 }
 
-/* The types this FMU has no variables of: n = 0 is fine, any value reference is not one. */
-static fmi3Status none_of_type(Instance *in, const char *function, const char *what,
-                               const fmi3ValueReference vr[], size_t nvr)
-{
-    if (!nvr) return fmi3OK;
-    return failf(in, "%s: %u is not the value reference of %s (this FMU has none)", function,
-                 vr ? vr[0] : 0u, what);
-}
-
-#define NONE_GETTER(function, ctype, what)                                                    \
-fmi3Status function(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,         \
-                    ctype values[], size_t nValues)                                           \
-{                                                                                             \
-    BEGIN_MASK(function, MASK_GET);                                                           \
-    (void)values; (void)nValues;                                                              \
-    return none_of_type(in, #function, what, vr, nvr);                                       \
-}
-#define NONE_SETTER(function, ctype, what)                                                    \
-fmi3Status function(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,         \
-                    const ctype values[], size_t nValues)                                     \
-{                                                                                             \
-    BEGIN_MASK(function, MASK_SET);                                                           \
-    (void)values; (void)nValues;                                                              \
-    return none_of_type(in, #function, what, vr, nvr);                                       \
-}
-
-NONE_GETTER(fmi3GetFloat32, fmi3Float32, "a Float32")
-NONE_GETTER(fmi3GetInt8, fmi3Int8, "an Int8")
-NONE_GETTER(fmi3GetUInt8, fmi3UInt8, "a UInt8")
-NONE_GETTER(fmi3GetInt16, fmi3Int16, "an Int16")
-NONE_GETTER(fmi3GetUInt16, fmi3UInt16, "a UInt16")
-NONE_GETTER(fmi3GetUInt32, fmi3UInt32, "a UInt32")
-NONE_GETTER(fmi3GetInt64, fmi3Int64, "an Int64")
-NONE_GETTER(fmi3GetUInt64, fmi3UInt64, "a UInt64")
-NONE_GETTER(fmi3GetString, fmi3String, "a String")
-NONE_SETTER(fmi3SetFloat32, fmi3Float32, "a Float32")
-NONE_SETTER(fmi3SetInt8, fmi3Int8, "an Int8")
-NONE_SETTER(fmi3SetUInt8, fmi3UInt8, "a UInt8")
-NONE_SETTER(fmi3SetInt16, fmi3Int16, "an Int16")
-NONE_SETTER(fmi3SetUInt16, fmi3UInt16, "a UInt16")
-NONE_SETTER(fmi3SetUInt32, fmi3UInt32, "a UInt32")
-NONE_SETTER(fmi3SetInt64, fmi3Int64, "an Int64")
-NONE_SETTER(fmi3SetUInt64, fmi3UInt64, "a UInt64")
-NONE_SETTER(fmi3SetString, fmi3String, "a String")
-
-fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         size_t valueSizes[], fmi3Binary values[], size_t nValues)
-{
-    BEGIN_MASK(fmi3GetBinary, MASK_GET);
-    (void)valueSizes; (void)values; (void)nValues;
-    return none_of_type(in, "fmi3GetBinary", "a Binary", vr, nvr);
-}
-
-fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
-{
-    BEGIN_MASK(fmi3SetBinary, MASK_SET);
-    (void)valueSizes; (void)values; (void)nValues;
-    return none_of_type(in, "fmi3SetBinary", "a Binary", vr, nvr);
-}
 
 /* ---- Clocks -------------------------------------------------------------------------- */
 
@@ -832,32 +601,6 @@ static fmi3IntervalQualifier qualifier(Instance *in, double ts)
     return fmi3IntervalChanged;
 }
 
-/* x as counter / resolution, exactly (the double of counter / resolution is x): the first
- * continued-fraction convergent that is; 0 if none with resolution <= 2^53. */
-static int fraction_of(double x, fmi3UInt64 *counter, fmi3UInt64 *resolution)
-{
-    const double big = 9007199254740992.0;   /* 2^53 */
-    double r = x, h0 = 0.0, h1 = 1.0, k0 = 1.0, k1 = 0.0;
-    int i;
-    if (!(x >= 0.0) || !isfinite(x)) return 0;
-    for (i = 0; i < 80; ++i) {
-        double a = floor(r), h2, k2, f;
-        if (a > big) return 0;
-        h2 = a * h1 + h0;
-        k2 = a * k1 + k0;
-        if (h2 > big || k2 > big) return 0;
-        if (h2 / k2 == x) {
-            *counter = (fmi3UInt64)h2;
-            *resolution = (fmi3UInt64)k2;
-            return 1;
-        }
-        h0 = h1; h1 = h2; k0 = k1; k1 = k2;
-        f = r - a;
-        if (!(f > 0.0)) return 0;
-        r = 1.0 / f;
-    }
-    return 0;
-}
 
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                   fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
@@ -929,120 +672,6 @@ fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
     return fmi3OK;
 }
 
-/* Setting the interval or shift: sample's interval is the parameter Ts and its shift 0 (no
- * intervalDecimal in modelDescription.xml: the importer inquires them, it does not set them). */
-#define CLOCK_SETTER(function, params, a, b, what)                                            \
-fmi3Status function params                                                                    \
-{                                                                                             \
-    BEGIN(function);                                                                          \
-    if (!clock_arrays(in, #function, vr, nvr, a, b)) return fmi3Error;                        \
-    if (!nvr) return fmi3OK;                                                                  \
-    return fail(in, #function ": sample is a fixed periodic Clock without intervalDecimal: "  \
-                what " (fmi3GetIntervalDecimal and fmi3GetShiftDecimal in Initialization Mode)"); \
-}
-#define SET_INTERVAL "its interval is the parameter Ts, set Ts instead"
-#define SET_SHIFT "its shift is 0, the first tick at the start time"
-
-CLOCK_SETTER(fmi3SetIntervalDecimal, (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-             const fmi3Float64 intervals[]), intervals, intervals, SET_INTERVAL)
-CLOCK_SETTER(fmi3SetIntervalFraction, (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-             const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), counters, resolutions,
-             SET_INTERVAL)
-CLOCK_SETTER(fmi3SetShiftDecimal, (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-             const fmi3Float64 shifts[]), shifts, shifts, SET_SHIFT)
-CLOCK_SETTER(fmi3SetShiftFraction, (fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-             const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), counters, resolutions,
-             SET_SHIFT)
-
-/* ---- what does not apply ------------------------------------------------------------ */
-
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
-{
-    BEGIN(fmi3EvaluateDiscreteStates);
-    return fail(in, "fmi3EvaluateDiscreteStates: not provided (providesEvaluateDiscreteStates is false)");
-}
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference vr,
-                                               size_t *n)
-{
-    BEGIN(fmi3GetNumberOfVariableDependencies);
-    (void)vr; (void)n;
-    return fail(in, "fmi3GetNumberOfVariableDependencies: not provided (providesPerElementDependencies "
-                "is false: the dependencies are those of modelDescription.xml's ModelStructure)");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
-                                       size_t elementIndicesOfDependent[],
-                                       fmi3ValueReference independents[],
-                                       size_t elementIndicesOfIndependents[],
-                                       fmi3DependencyKind dependencyKinds[], size_t n)
-{
-    BEGIN(fmi3GetVariableDependencies);
-    (void)dependent; (void)elementIndicesOfDependent; (void)independents;
-    (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)n;
-    return fail(in, "fmi3GetVariableDependencies: not provided (providesPerElementDependencies is "
-                "false: the dependencies are those of modelDescription.xml's ModelStructure)");
-}
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
-                                        size_t nUnknowns, const fmi3ValueReference knowns[],
-                                        size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                        fmi3Float64 sensitivity[], size_t nSensitivity)
-{
-    BEGIN(fmi3GetDirectionalDerivative);
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return fail(in, "fmi3GetDirectionalDerivative: not provided (providesDirectionalDerivatives is false)");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[],
-                                    size_t nUnknowns, const fmi3ValueReference knowns[],
-                                    size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                    fmi3Float64 sensitivity[], size_t nSensitivity)
-{
-    BEGIN(fmi3GetAdjointDerivative);
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return fail(in, "fmi3GetAdjointDerivative: not provided (providesAdjointDerivatives is false)");
-}
-
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                    const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)
-{
-    BEGIN(fmi3GetOutputDerivatives);
-    (void)vr; (void)nvr; (void)orders; (void)values; (void)nValues;
-    return fail(in, "fmi3GetOutputDerivatives: not provided (maxOutputDerivativeOrder is 0)");
-}
-
-/* Model Exchange: never an instance of its (its instantiation returns NULL), so any call is
- * on a co-simulation or Scheduled Execution instance. */
-#define NOT_CO_SIMULATION(function, params, uses, kind)                                       \
-fmi3Status function params                                                                    \
-{                                                                                             \
-    Instance *in = (Instance *)instance;                                                      \
-    uses;                                                                                     \
-    if (!in) return fmi3Error;                                                                \
-    return fail(in, #function ": a " kind " function, and this FMU provides no " kind);     \
-}
-#define ME "Model Exchange"
-
-NOT_CO_SIMULATION(fmi3EnterContinuousTimeMode, (fmi3Instance instance), (void)0, ME)
-NOT_CO_SIMULATION(fmi3CompletedIntegratorStep, (fmi3Instance instance, fmi3Boolean noSetPrior,
-                  fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation),
-                  (void)noSetPrior; (void)enterEventMode; (void)terminateSimulation, ME)
-NOT_CO_SIMULATION(fmi3SetTime, (fmi3Instance instance, fmi3Float64 time), (void)time, ME)
-NOT_CO_SIMULATION(fmi3SetContinuousStates, (fmi3Instance instance, const fmi3Float64 x[], size_t n),
-                  (void)x; (void)n, ME)
-NOT_CO_SIMULATION(fmi3GetContinuousStateDerivatives, (fmi3Instance instance, fmi3Float64 dx[], size_t n),
-                  (void)dx; (void)n, ME)
-NOT_CO_SIMULATION(fmi3GetEventIndicators, (fmi3Instance instance, fmi3Float64 z[], size_t n),
-                  (void)z; (void)n, ME)
-NOT_CO_SIMULATION(fmi3GetContinuousStates, (fmi3Instance instance, fmi3Float64 x[], size_t n),
-                  (void)x; (void)n, ME)
-NOT_CO_SIMULATION(fmi3GetNominalsOfContinuousStates, (fmi3Instance instance, fmi3Float64 x[], size_t n),
-                  (void)x; (void)n, ME)
-NOT_CO_SIMULATION(fmi3GetNumberOfEventIndicators, (fmi3Instance instance, size_t *n), (void)n, ME)
-NOT_CO_SIMULATION(fmi3GetNumberOfContinuousStates, (fmi3Instance instance, size_t *n), (void)n, ME)
 
 /* ---- stepping ---------------------------------------------------------------------- */
 
