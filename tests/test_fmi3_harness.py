@@ -84,11 +84,12 @@ def test_bench_on_an_fmi3_folder_gives_the_harness_rows(fmi3_dir, capsys):
 
     rows = bench_hosts(fmi3_dir, duration=0.02, repeat=1)
     labels = [r["label"] for r in rows]
-    expected = ["plain Python loop (baseline)", "native FMUs, fmpy harness",
-                "native FMUs (FMI 3.0, event), fmpy harness",
-                "native FMUs (FMI 3.0, scheduled), fmpy harness"]
-    if not missing("x86_64-linux"):
-        expected += [f"native FMUs (FMI 3.0, {d}), C host" for d in ("cs", "event", "scheduled")]
+    # the plain co-simulation rows of both flavours, then each flavour's other ways and C host
+    expected = ["plain Python loop (baseline)", "python FMUs, fmpy harness", "native FMUs, fmpy harness"]
+    for flavour in ("python", "native"):
+        expected += [f"{flavour} FMUs (FMI 3.0, {d}), fmpy harness" for d in ("event", "scheduled")]
+        if not missing("x86_64-linux"):
+            expected += [f"{flavour} FMUs (FMI 3.0, {d}), C host" for d in ("cs", "event", "scheduled")]
     assert labels == expected and all(r["step_us"] > 0 for r in rows)
     assert "the FMI 2.0 C host and libcosim have no rows" in capsys.readouterr().out
 

@@ -167,7 +167,7 @@ def test_runner_attributes_crashes_hangs_and_exit_crashes(tmp_path):
 
 # ---- FMI 3.0 co-simulation (tests/fuzz/fmi3.py, runner3.py) ---------------------------------
 
-NAMES3 = ("MultiscaleControllerNative", "MaglevPlantNative")
+NAMES3 = ("MultiscaleController", "MaglevPlant", "MultiscaleControllerNative", "MaglevPlantNative")
 SEED3, SEQUENCES3 = 20261218, 40
 
 

@@ -685,19 +685,32 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 }
 
 /* The one function of the shim that is not FMI 2.0's, for the Python flavour's FMI 3.0 binding
- * (fmi3_python.c): the getters in state instantiated, where FMI 3.0 has them and FMI 2.0 has not.
+ * (fmi3_python.c): the getters in state instantiated, where FMI 3.0 has them and FMI 2.0 has not
+ * (and in the error state, which FMI 3.0's binding may be in before initialization).
  * `type`: 'R' (fmi2Real values), 'I' (fmi2Integer) or 'B' (fmi2Boolean). The slave computes
- * outputs and calculated parameters from the current parameters, as in Initialization Mode. */
+ * outputs and calculated parameters from the current parameters, as in Initialization Mode;
+ * 'r' (in any state): Reals as they are in the slave's block, nothing computed (FMI 3.0's
+ * error state before initialization ends). */
 __attribute__((visibility("default")))
 fmi2Status msfmu_get_instantiated(fmi2Component c, char type, const fmi2ValueReference vr[], size_t n,
                                   void *v)
 {
     if (!c) return fmi2Error;
-    if (S(c)->machine != ST_INSTANTIATED)
+    if (type != 'r' && S(c)->machine != ST_INSTANTIATED && S(c)->machine != ST_ERROR)
         return refuse(S(c), "msfmu_get_instantiated: not allowed in state %s", FMI2_STATE_NAME(S(c)->machine));
     pin_thread();
     S(c)->worst = fmi2OK;
     NULL_ARRAYS(msfmu_get_instantiated, n, vr, v);
+    if (type == 'r') {
+        size_t k;
+        for (k = 0; S(c)->values && k < n; ++k)
+            if (vr[k] >= S(c)->n_values || S(c)->kinds[vr[k]] == 'n' || S(c)->kinds[vr[k]] == 'b') break;
+        if (S(c)->values && k == n) {
+            for (k = 0; k < n; ++k) ((fmi2Real *)v)[k] = S(c)->values[vr[k]];
+            return fmi2OK;
+        }
+        type = 'R';
+    }
     if (type == 'R') return settle(S(c), inner.fmi2GetReal(S(c)->c, vr, n, (fmi2Real *)v));
     if (type == 'I') return settle(S(c), inner.fmi2GetInteger(S(c)->c, vr, n, (fmi2Integer *)v));
     if (type == 'B') return settle(S(c), inner.fmi2GetBoolean(S(c)->c, vr, n, (fmi2Boolean *)v));

@@ -126,6 +126,7 @@ typedef struct {
     int interface;             /* IF_CO_SIMULATION or IF_SCHEDULED */
     int event_mode_used;
     int initialized;
+    int inner_started;         /* the slave has entered initialization (FMI 2.0 getters work) */
     double t_next;             /* the communication point reached */
     int stop_set;
     double stop;
@@ -206,7 +207,7 @@ static void defaults(Instance *in)
 {
     in->machine = ST_INSTANTIATED;
     in->failure[0] = '\0';
-    in->initialized = 0;
+    in->initialized = in->inner_started = 0;
     in->t_next = in->t0 = in->inner_t = in->before_t = 0.0;
     in->Ts = NAN;
     in->k = 0.0;
@@ -399,6 +400,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
     INNER(fmi2SetupExperiment(in->c, toleranceDefined ? fmi2True : fmi2False, tolerance, startTime,
                               stopTimeDefined ? fmi2True : fmi2False, stopTime));
     INNER(fmi2EnterInitializationMode(in->c));
+    in->inner_started = 1;
     in->t_next = in->t0 = in->inner_t = startTime;
     in->stop_set = stopTimeDefined ? 1 : 0;
     in->stop = stopTime;
@@ -499,8 +501,8 @@ static int find(fmi3ValueReference vr, char type)
     return vr < (fmi3ValueReference)N_VARS && VARS[vr].type == type;
 }
 
-/* Read from the slave: in Instantiated before initialization (the shim's msfmu_get_instantiated),
- * otherwise with the FMI 2.0 getter. `time` (only in Float64s) is this binding's. */
+/* Read from the slave: before it entered initialization (Instantiated, or the error state from
+ * there) with the shim's msfmu_get_instantiated, otherwise with the FMI 2.0 getter. `time` (only in Float64s) is this binding's. */
 static fmi3Status read_values(Instance *in, char type, const fmi3ValueReference vr[], size_t nvr,
                               void *values)
 {
@@ -521,7 +523,9 @@ static fmi3Status read_values(Instance *in, char type, const fmi3ValueReference 
         }
         return fmi3OK;
     }
-    if (in->machine == ST_INSTANTIATED)
+    if (type == 'R' && in->machine == ST_ERROR && !in->initialized)
+        status = shim.get_instantiated(in->c, 'r', vr, nvr, values);   /* as they are, as native */
+    else if (!in->inner_started)
         status = shim.get_instantiated(in->c, type, vr, nvr, values);
     else if (type == 'R')
         status = shim.fmi2GetReal(in->c, vr, nvr, (fmi2Real *)values);
@@ -584,7 +588,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
             return failf(in, "fmi3GetBoolean: %u is not the value reference of a Boolean", vr[k]);
     if (nvr > 16 && !(ints = (fmi2Boolean *)malloc(nvr * sizeof *ints)))
         return failf(in, "fmi3GetBoolean: out of memory");
-    status = in->machine == ST_INSTANTIATED ? shim.get_instantiated(in->c, 'B', vr, nvr, ints)
+    status = !in->inner_started ? shim.get_instantiated(in->c, 'B', vr, nvr, ints)
                                             : shim.fmi2GetBoolean(in->c, vr, nvr, ints);
     for (k = 0; status <= fmi2Warning && k < nvr; ++k) values[k] = ints[k] ? fmi3True : fmi3False;
     if (ints != small) free(ints);
@@ -888,7 +892,7 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
 /* This binding's part of an FMU state (serialized as it is, after the header). */
 typedef struct {
     unsigned magic;
-    int machine, interface, initialized, stop_set, clock_active;
+    int machine, interface, initialized, inner_started, stop_set, clock_active;
     double t_next, stop, t0, Ts, k, inner_t;
     char failure[600];
 } Fields;
@@ -933,6 +937,7 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
     f->machine = in->machine;
     f->interface = in->interface;
     f->initialized = in->initialized;
+    f->inner_started = in->inner_started;
     f->stop_set = in->stop_set;
     f->clock_active = in->clock_active;
     f->t_next = in->t_next;
@@ -965,6 +970,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
     INNER(fmi2SetFMUstate(in->c, snap->inner));
     in->machine = f->machine;
     in->initialized = f->initialized;
+    in->inner_started = f->inner_started;
     in->stop_set = f->stop_set;
     in->clock_active = f->clock_active;
     in->clock_computed = 0;
@@ -1039,7 +1045,9 @@ static int valid_fields(const Fields *f)
         return 0;
     if ((f->clock_active != 0 && f->clock_active != 1) || (f->clock_active && (!HAS_CLOCK || m != ST_EVENT_MODE)))
         return 0;
-    if ((f->initialized != 0 && f->initialized != 1) || (f->stop_set != 0 && f->stop_set != 1)) return 0;
+    if ((f->initialized != 0 && f->initialized != 1) || (f->stop_set != 0 && f->stop_set != 1) ||
+        (f->inner_started != 0 && f->inner_started != 1) || (f->initialized && !f->inner_started) ||
+        (m == ST_INIT_MODE && !f->inner_started) || (m == ST_INSTANTIATED && f->inner_started)) return 0;
     if (f->initialized && (m == ST_INSTANTIATED || m == ST_INIT_MODE)) return 0;
     if (!f->initialized && m != ST_INSTANTIATED && m != ST_INIT_MODE && m != ST_ERROR) return 0;
     if (!isfinite(f->t_next) || !isfinite(f->t0) || !isfinite(f->inner_t) ||

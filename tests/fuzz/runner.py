@@ -566,7 +566,7 @@ class FmuInfo:
             # from fmpy 0.3.28 on, and pyproject.toml allows fmpy 0.3.20.
             root = ElementTree.fromstring(z.read("modelDescription.xml"))
         categories = [c.get("name") for c in root.iterfind("LogCategories/Category")]
-        flavour = "python" if "binaries/linux64/libpythonfmu-export.so" in names else "native"
+        flavour = "python" if any(n.endswith("/libpythonfmu-export.so") for n in names) else "native"
         variables = []
         for v in md.modelVariables:
             start = v.start

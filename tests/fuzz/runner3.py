@@ -91,7 +91,7 @@ class Child3:
         if f == "fmi3InstantiateCoSimulation":
             tok = {"@right": self.setup["guid"], "@wrong": self.setup["wrong_guid"], "@null": None}[call["token"]]
             tok = None if tok is None else tok.encode()
-            res = (self.root / "resources").as_uri().encode() + b"/"
+            res = str(self.root / "resources").encode() + b"/"   # FMI 3.0: a path, not a URI
             c = self.f[f](call.get("name", "fuzz").encode(), tok, res, False, bool(call["logging"]),
                           bool(call["event"]), False, None, 0, None, self.logger, None)
             self.comp = c
