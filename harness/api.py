@@ -67,8 +67,8 @@ def build_fmus(out="artifacts", *, native=False, spec=None, python=True, fmi_ver
         A plant spec (a JSON file, or the name of a shipped one such as ``sixaxis``): its
         controller and plant pair instead of the paper's scalar FMUs.
     fmi_version : str
-        ``"2.0"`` (default) or ``"3.0"``: FMI 3.0 co-simulation FMUs of the native flavour (the
-        Python flavour has no FMI 3.0 binding yet), the controller's sampling an input Clock.
+        ``"2.0"`` (default) or ``"3.0"``: FMI 3.0 co-simulation FMUs (of the flavours chosen as
+        for 2.0), the controller's sampling an input Clock.
     win64 : bool, optional
         Also a win64 binary of the native FMUs (default: when mingw-w64 is installed).
     report : callable, optional
@@ -85,8 +85,6 @@ def build_fmus(out="artifacts", *, native=False, spec=None, python=True, fmi_ver
     version = {"2": "2.0", "2.0": "2.0", "3": "3.0", "3.0": "3.0"}.get(str(fmi_version))
     if version is None:
         raise ValueError(f"fmi_version: expected 2.0 or 3.0, got {fmi_version!r}")
-    if version == "3.0":                 # FMI 3.0: the native flavour (the Python one has none yet)
-        native, python = True, False
     return [Path(p) for p in _build(out, native=native, spec=spec_file(spec), python=python,
                                     win64=win64, report=report, fmi_version=version)]
 

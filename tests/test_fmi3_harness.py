@@ -115,27 +115,36 @@ def test_a_drive_needs_an_fmi3_controller_with_a_clock(fmi3_dir, fmu_dir, tmp_pa
     assert manifest["runs"][0]["scenario"]["drive"] == "event"
 
 
-def test_paper_reproduces_its_table_from_the_fmi3_fmus(fmi3_dir, fmu_dir, tmp_path, capsys):
+@pytest.mark.parametrize("flavour, drive", [("native", "scheduled"), ("python", "event")])
+def test_paper_reproduces_its_table_from_the_fmi3_fmus(fmi3_dir, fmu_dir, tmp_path, capsys, flavour,
+                                                       drive):
     """paper (two of its experiments, to keep it short) on the FMI 3.0 pair, its clock ticked by
-    Scheduled Execution, writes the summary it writes from the FMI 2.0 pair."""
+    Scheduled Execution or Event Mode, writes the summary it writes from the FMI 2.0 pair."""
     only = ["--only", "fig2", "load"]
-    assert main(["--fmus", str(fmi3_dir), "--flavour", "native", "--drive", "scheduled", "paper",
+    assert main(["--fmus", str(fmi3_dir), "--flavour", flavour, "--drive", drive, "paper",
                  *only, "--out", str(tmp_path / "three")]) == 0
-    assert main(["--fmus", str(fmu_dir), "--flavour", "native", "paper", *only, "--out",
+    assert main(["--fmus", str(fmu_dir), "--flavour", flavour, "paper", *only, "--out",
                  str(tmp_path / "two")]) == 0
     capsys.readouterr()
     assert (tmp_path / "three" / "summary.json").read_text() == (tmp_path / "two" / "summary.json").read_text()
     manifest = json.loads((tmp_path / "three" / "manifest.json").read_text())
-    assert {r["scenario"]["drive"] for r in manifest["runs"]} == {"scheduled"}
+    assert {r["scenario"]["drive"] for r in manifest["runs"]} == {drive}
 
 
 def test_the_api_builds_and_runs_fmi3(tmp_path):
     import multiscale_fmu as mf
 
-    built = mf.build_fmus(tmp_path / "fmus", fmi_version="3.0", win64=False)
+    built = mf.build_fmus(tmp_path / "fmus", fmi_version="3.0", win64=False)   # the Python flavour
+    assert {p.name for p in built if p.suffix == ".fmu"} == {"MultiscaleController.fmu",
+                                                            "MaglevPlant.fmu"}
+    run = mf.run(duration=0.05, fmus=tmp_path / "fmus", drive="event")
+    assert run.status == "ok" and run.scenario.drive == "event"
+    built = mf.build_fmus(tmp_path / "native", fmi_version="3.0", python=False, win64=False)
     assert {p.name for p in built if p.suffix == ".fmu"} == {"MultiscaleControllerNative.fmu",
                                                             "MaglevPlantNative.fmu"}
-    run = mf.run(duration=0.05, fmus=tmp_path / "fmus", flavour="native", drive="event")
-    assert run.status == "ok" and run.scenario.drive == "event"
+    native = mf.run(duration=0.05, fmus=tmp_path / "native", flavour="native", drive="scheduled")
+    # the two flavours: the same law in C and in numpy, equal to rounding (1e-12 of the scale)
+    y, y_native = run["loop.y"], native["loop.y"]
+    assert native.status == "ok" and np.max(np.abs(y_native - y)) <= 1e-12 * np.max(np.abs(y))
     with pytest.raises(ValueError, match="fmi_version: expected 2.0 or 3.0"):
         mf.build_fmus(tmp_path / "x", fmi_version="4")
