@@ -414,8 +414,12 @@ class Judge3:
         elif f == "fmi3FreeFMUState":
             self.slots[c["slot"]] = None
         elif f == "fmi3SerializedFMUStateSize":
-            if self.size is not None and res["size"] != self.size:
+            # the native flavour's state is a struct: one size; the Python flavour's holds the
+            # slave's JSON, whose length follows the values: any size beyond the headers
+            if self.fmu.flavour == "native" and self.size is not None and res["size"] != self.size:
                 out.append((WRONG_VALUE, f"size {res['size']} after {self.size}"))
+            elif self.fmu.flavour != "native" and not res["size"] > 100:
+                out.append((WRONG_VALUE, f"size {res['size']}: no room for the state"))
             self.size = res["size"]
         elif f == "fmi3SerializeFMUState":
             self.blobs[c["blob"]] = copy.deepcopy(self.slots[c["slot"]])
