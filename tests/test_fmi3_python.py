@@ -68,7 +68,7 @@ def test_the_python_fmi3_fmus_validate_and_have_the_native_ones_interface(fmi3_d
 
 
 @pytest.mark.parametrize("drive", ["cs", "event", "scheduled"])
-@pytest.mark.parametrize("mode", ["multiscale", "switching"])
+@pytest.mark.parametrize("mode", sorted(MODES))
 def test_a_run_of_the_python_fmi3_pair_equals_the_fmi2_python_pair_bit_for_bit(fmi3_dir, fmu_dir,
                                                                                  drive, mode):
     sc = Scenario(**dict(SCENARIO, mode=mode))
@@ -78,6 +78,30 @@ def test_a_run_of_the_python_fmi3_pair_equals_the_fmi2_python_pair_bit_for_bit(f
     for name in two.columns:
         assert np.array_equal(three[name], two[name]), name
     assert three.parameters == two.parameters
+
+
+@pytest.fixture(scope="module")
+def spec_pairs(tmp_path_factory):
+    """MaglevX's Python pair, FMI 2.0 and FMI 3.0 (structured names, a 2-state plant)."""
+    from multiscale_fmu.build import build
+    from multiscale_fmu.interface.spec import SPEC_DIR
+
+    out = {}
+    for version in ("2.0", "3.0"):
+        out[version] = tmp_path_factory.mktemp(f"maglev_x_python_{version[0]}")
+        build(out[version], spec=SPEC_DIR / "maglev_x.json", native=False, win64=False,
+              fmi_version=version)
+    return out
+
+
+@pytest.mark.parametrize("drive", ["cs", "event", "scheduled"])
+def test_a_spec_pair_run_of_the_python_fmi3_fmus_equals_fmi2_bit_for_bit(spec_pairs, drive):
+    sc = Scenario(**dict(SCENARIO, pair="MaglevX", drive=drive))
+    three = simulate(sc, spec_pairs["3.0"])
+    two = simulate(dataclasses.replace(sc, drive="cs"), spec_pairs["2.0"])
+    assert three.columns == two.columns and len(two.columns) > 10
+    for name in two.columns:
+        assert np.array_equal(three[name], two[name]), name
 
 
 def test_the_python_loop_drives_the_python_fmi3_pair_as_the_compiled_one(fmi3_dir, monkeypatch):

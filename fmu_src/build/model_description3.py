@@ -41,8 +41,9 @@ The controller's sampling is an input Clock ``sample`` (value reference after ``
 
 The plant has no Clock and is co-simulation only.
 
-Structured names of the spec pairs (``y[1]``, ``A[1,2]``) stay scalar variables of those names;
-FMI 3.0 arrays (``<Dimension>``) are not used yet.
+Structured names of the spec pairs (``y[1]``, ``A[1,2]``) stay scalar variables of those names,
+not FMI 3.0 arrays (``<Dimension>``): an array declares one unit for all its elements, and these
+vectors and matrices mix quantities (docs/design.md, "FMI 3.0").
 """
 
 import time
