@@ -46,7 +46,7 @@ from ..runtime import interrupts
 from ..runtime.fmu import FmuError
 from ..runtime.manifest import Manifest
 from ..runtime.master import RunError
-from . import bench, build, check, crosscheck, paper, ssp, step, sweep
+from . import bench, build, check, crosscheck, paper, realtime, ssp, step, sweep
 from .options import Parser, UsageError, global_options
 from .record import recording
 
@@ -56,7 +56,7 @@ __all__ = ["main", "parser", "parse_options", "UsageError"]
 API_PROG = "multiscale_fmu"
 
 #: The commands, in the order of the help.
-COMMANDS = (build, step, check, sweep, paper, ssp, crosscheck, bench)
+COMMANDS = (build, step, check, sweep, paper, realtime, ssp, crosscheck, bench)
 
 
 def parser(prog):

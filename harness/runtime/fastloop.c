@@ -14,6 +14,7 @@
  * (terminateSimulation or an early return fails the step with fmi3Error), fmi3GetBoolean
  * into C bools, widened into the int row.
  */
+#define _GNU_SOURCE
 #include <stdbool.h>
 #include <stddef.h>
 
@@ -91,6 +92,35 @@ static int get_boolean(const Port *p, int *out)
     return s;
 }
 
+/* One FMU's share of step k: its inputs (sources, connections), fmi2SetReal, fmi2DoStep,
+ * fmi2GetReal (and fmi2GetBoolean). `held`: a Gauss-Seidel connection from an earlier FMU takes
+ * that FMU's previous outputs, not this step's (the realtime loop's late command). Returns 0,
+ * or the failed call's index 0..3 + 1 with *status. */
+static int port_step(Port *ports, int i, long long k, long long row, long long next,
+                     long long k_base, double t, double h, int held, int *status)
+{
+    Port *p = &ports[i];
+    double *in = p->in_rows + row * p->n_in;
+    int j, s;
+    for (j = 0; j < p->n_sources; ++j) in[p->source_col[j]] = p->source[j][k - k_base];
+    for (j = 0; j < p->n_links; ++j) {
+        const Port *src = &ports[p->link_port[j]];
+        in[p->link_col[j]] = src->out_rows[(p->link_same[j] && !held ? next : row) * src->n_out
+                                           + p->link_scol[j]];
+    }
+    s = set_real(p, in);
+    if (s > 1) { *status = s; return 1; }
+    s = do_step(p, t, h);
+    if (s > 1) { *status = s; return 2; }
+    s = get_real(p, p->out_rows + next * p->n_out);
+    if (s > 1) { *status = s; return 3; }
+    if (p->n_bout) {
+        s = get_boolean(p, p->bout_rows + next * p->n_bout);
+        if (s > 1) { *status = s; return 4; }
+    }
+    return 0;
+}
+
 /* Steps k_from .. k_to - 1. Returns -1, or the step k of a failed call with *which =
  * 4 * port + (0 fmi2SetReal, 1 fmi2DoStep, 2 fmi2GetReal, 3 fmi2GetBoolean) and *status
  * its status. */
@@ -98,30 +128,309 @@ long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k
                          long long k_base, double t0, double h, int *which, int *status)
 {
     long long k;
-    int i, j, s;
+    int i, f;
     for (k = k_from; k < k_to; ++k) {
         double t = t0 + (double)k * h;
         long long row = k % rows, next = (k + 1) % rows;
         for (i = 0; i < n_ports; ++i) {
-            Port *p = &ports[i];
-            double *in = p->in_rows + row * p->n_in;
-            for (j = 0; j < p->n_sources; ++j) in[p->source_col[j]] = p->source[j][k - k_base];
-            for (j = 0; j < p->n_links; ++j) {
-                const Port *src = &ports[p->link_port[j]];
-                in[p->link_col[j]] = src->out_rows[(p->link_same[j] ? next : row) * src->n_out
-                                                   + p->link_scol[j]];
-            }
-            s = set_real(p, in);
-            if (s > 1) { *which = 4 * i; *status = s; return k; }
-            s = do_step(p, t, h);
-            if (s > 1) { *which = 4 * i + 1; *status = s; return k; }
-            s = get_real(p, p->out_rows + next * p->n_out);
-            if (s > 1) { *which = 4 * i + 2; *status = s; return k; }
-            if (p->n_bout) {
-                s = get_boolean(p, p->bout_rows + next * p->n_bout);
-                if (s > 1) { *which = 4 * i + 3; *status = s; return k; }
-            }
+            f = port_step(ports, i, k, row, next, k_base, t, h, 0, status);
+            if (f) { *which = 4 * i + f - 1; return k; }
         }
     }
     return -1;
 }
+
+
+/* ---- the realtime loop (multiscale-fmu realtime) -----------------------------------------
+ *
+ * The same steps, each started at its wall-clock deadline D_k = T0 + k period (CLOCK_MONOTONIC,
+ * absolute: clock_nanosleep with TIMER_ABSTIME, then an optional busy-wait of the last busy_ns),
+ * so the time base never drifts. Per cycle it records the wake-up latency (wake - D_k), the
+ * controller's time (its set, doStep, get: port 0) and the cycle's end relative to D_k.
+ *
+ * A command not ready by the next deadline D_(k+1) is an overrun: the plant then gets, for
+ * that period, the last command delivered on time (held, as a DAC holds it), the controller's
+ * late command is recorded as its output but not applied; the controller still steps every
+ * period (its time t_k = t0 + k h), and a cycle that starts after its deadline starts at once.
+ * Without overruns the calls and their values are those of fastloop_steps: the offline run's.
+ *
+ * plant_process: the plant (port 1) runs in a child process (fork) that exchanges u and y with
+ * the controller's process through shared memory (the exchange rows, mmap MAP_SHARED) and two
+ * process-shared semaphores, standing in for the stage's I/O: the controller's process is
+ * what would run on the HIL target. The child ignores SIGINT/SIGTERM and ends when the parent
+ * says so; the parent sees a dead or failed child within 1 s.
+ *
+ * Stops early (returns with *stopped = 1) when `stop` becomes non-zero: the caller's signal
+ * handlers, run by PyErr_CheckSignals each cycle, set it. */
+#ifdef __linux__
+#include <dlfcn.h>
+#include <errno.h>
+#include <pthread.h>
+#include <sched.h>
+#include <semaphore.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+typedef struct {
+    long long period_ns;             /* the wall-clock period */
+    long long busy_ns;               /* busy-wait this long before each deadline (0: sleep only) */
+    long long lead_ns;               /* T0 = now + lead_ns */
+    int plant_process;               /* 1: the plant (port 1) in a child process */
+    int fifo_priority;               /* SCHED_FIFO at this priority (0: do not ask) */
+    int cpu;                         /* pin the loop (and the child to another CPU) (-1: do not) */
+    int lock_memory;                 /* mlockall */
+    volatile int *stop;              /* set by the caller's signal handlers */
+} RtConfig;
+
+typedef struct {
+    int fifo_granted, fifo_errno;
+    int lock_granted, lock_errno;
+    int pin_granted, pin_errno, child_cpu;
+    long long cycles, overruns;
+    int stopped;
+    int child_failed;                /* the plant's process died or its call failed */
+} RtReport;
+
+typedef struct {
+    sem_t u_ready, y_ready;
+    volatile int quit, failed_k_set, which, status;
+    volatile long long failed_k;
+} Shared;
+
+static long long now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (long long)ts.tv_sec * 1000000000LL + ts.tv_nsec;
+}
+
+static void sleep_until(long long t_ns, long long busy_ns)
+{
+    struct timespec ts;
+    long long wake = t_ns - busy_ns;
+    ts.tv_sec = (time_t)(wake / 1000000000LL);
+    ts.tv_nsec = (long)(wake % 1000000000LL);
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR) {}
+    if (busy_ns > 0)
+        while (now_ns() < t_ns) {}
+}
+
+typedef int (*CheckSignals)(void);
+
+/* The plant's step done (1), or its process gone or silent for 2 s (0). */
+static int wait_y(Shared *sh, pid_t child)
+{
+    struct timespec ts;
+    int tries;
+    for (tries = 0; tries < 2; ++tries) {
+        clock_gettime(CLOCK_REALTIME, &ts);
+        ts.tv_sec += 1;
+        if (sem_timedwait(&sh->y_ready, &ts) == 0) return 1;
+        if (waitpid(child, NULL, WNOHANG) != 0) return 0;
+    }
+    return 0;
+}
+
+/* Shared copies of the exchange rows of ports 0 and 1 (the caller's are copied in and out). */
+static void *share(void *data, size_t size)
+{
+    void *m = mmap(NULL, size ? size : 1, PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0);
+    if (m == MAP_FAILED) return NULL;
+    if (size && data) memcpy(m, data, size);
+    return m;
+}
+
+/* The child: the plant's steps as the controller's commands arrive. */
+static void child_loop(Port *ports, long long k_from, long long k_to, long long rows, long long k_base,
+                       double t0, double h, const unsigned char *held, Shared *sh)
+{
+    long long k;
+    int f, status = 0;
+    struct timespec ts;
+    signal(SIGINT, SIG_IGN);
+    signal(SIGTERM, SIG_IGN);
+    for (k = k_from; k < k_to; ++k) {
+        for (;;) {                              /* the command, or the parent's end */
+            clock_gettime(CLOCK_REALTIME, &ts);
+            ts.tv_sec += 1;
+            if (sem_timedwait(&sh->u_ready, &ts) == 0) break;
+            if (sh->quit || getppid() == 1) _exit(0);
+        }
+        if (sh->quit) _exit(0);
+        f = port_step(ports, 1, k, k % rows, (k + 1) % rows, k_base, t0 + (double)k * h, h,
+                      held[k - k_from], &status);
+        if (f) {
+            sh->which = 4 + f - 1;
+            sh->status = status;
+            sh->failed_k = k;
+            sh->failed_k_set = 1;
+            sem_post(&sh->y_ready);
+            _exit(0);
+        }
+        sem_post(&sh->y_ready);
+    }
+    _exit(0);
+}
+
+/* Steps k_from .. k_to - 1 in real time (fastloop_steps' arguments, then the config, the
+ * per-cycle records of k_to - k_from cycles: latency, controller time and end relative to the
+ * deadline in ns, held (1: an overrun, the plant got the held command), and the report).
+ * Returns as fastloop_steps; a stop leaves the steps done recorded (report->cycles). */
+long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long long k_to, long long rows,
+                            long long k_base, double t0, double h, int *which, int *status,
+                            const RtConfig *cfg, long long *latency_ns, long long *compute_ns,
+                            long long *end_ns, unsigned char *held, RtReport *rep)
+{
+    CheckSignals check = (CheckSignals)dlsym(RTLD_DEFAULT, "PyErr_CheckSignals");
+    struct sched_param prio, old_prio;
+    int old_policy = sched_getscheduler(0);
+    cpu_set_t old_cpus, cpus;
+    Port local[2];
+    Shared *sh = NULL;
+    size_t sizes[2][3] = {{0}};
+    void *shared_rows[2][3] = {{0}}, *orig_rows[2][3] = {{0}};
+    pid_t child = -1;
+    unsigned char *caller_held = held;
+    long long k, T0, result = -1, posted = 0, received = 0;
+    int i, f, n_cycles = (int)(k_to - k_from), separate = cfg->plant_process && n_ports == 2;
+
+    memset(rep, 0, sizeof *rep);
+    rep->child_cpu = -1;
+    sched_getparam(0, &old_prio);
+    sched_getaffinity(0, sizeof old_cpus, &old_cpus);
+    if (cfg->lock_memory) {
+        rep->lock_granted = mlockall(MCL_CURRENT | MCL_FUTURE) == 0;
+        rep->lock_errno = rep->lock_granted ? 0 : errno;
+    }
+    if (cfg->cpu >= 0) {
+        CPU_ZERO(&cpus);
+        CPU_SET(cfg->cpu, &cpus);
+        rep->pin_granted = sched_setaffinity(0, sizeof cpus, &cpus) == 0;
+        rep->pin_errno = rep->pin_granted ? 0 : errno;
+    }
+    if (cfg->fifo_priority > 0) {
+        prio.sched_priority = cfg->fifo_priority;
+        rep->fifo_granted = sched_setscheduler(0, SCHED_FIFO, &prio) == 0;
+        rep->fifo_errno = rep->fifo_granted ? 0 : errno;
+    }
+    memset(held, 0, (size_t)n_cycles);
+    if (separate) {
+        /* the exchange rows both processes see */
+        for (i = 0; i < 2; ++i) {
+            local[i] = ports[i];
+            orig_rows[i][0] = ports[i].in_rows;
+            orig_rows[i][1] = ports[i].out_rows;
+            orig_rows[i][2] = ports[i].bout_rows;
+            sizes[i][0] = (size_t)(rows * ports[i].n_in) * sizeof(double);
+            sizes[i][1] = (size_t)(rows * ports[i].n_out) * sizeof(double);
+            sizes[i][2] = (size_t)(rows * ports[i].n_bout) * sizeof(int);
+            shared_rows[i][0] = share(ports[i].in_rows, sizes[i][0]);
+            shared_rows[i][1] = share(ports[i].out_rows, sizes[i][1]);
+            shared_rows[i][2] = share(ports[i].bout_rows, sizes[i][2]);
+            local[i].in_rows = (double *)shared_rows[i][0];
+            local[i].out_rows = (double *)shared_rows[i][1];
+            local[i].bout_rows = (int *)shared_rows[i][2];
+        }
+        sh = (Shared *)share(NULL, sizeof(Shared));
+        held = (unsigned char *)share(held, (size_t)n_cycles);
+        if (!sh || !held || !local[0].in_rows || !local[1].out_rows) { *which = 0; *status = 3; return k_from; }
+        memset(sh, 0, sizeof *sh);
+        sem_init(&sh->u_ready, 1, 0);
+        sem_init(&sh->y_ready, 1, 0);
+        child = fork();
+        if (child == 0) {
+            if (cfg->cpu >= 0) {               /* the other CPU, if there is one */
+                int other = -1, c;
+                for (c = 0; c < CPU_SETSIZE && other < 0; ++c)
+                    if (c != cfg->cpu && CPU_ISSET(c, &old_cpus)) other = c;
+                if (other >= 0) {
+                    CPU_ZERO(&cpus);
+                    CPU_SET(other, &cpus);
+                    sched_setaffinity(0, sizeof cpus, &cpus);
+                }
+            }
+            child_loop(local, k_from, k_to, rows, k_base, t0, h, held, sh);
+        }
+        if (child < 0) { *which = 4; *status = 3; rep->child_failed = 1; return k_from; }
+        ports = local;
+    }
+    T0 = now_ns() + cfg->lead_ns;
+    for (k = k_from; k < k_to; ++k) {
+        long long c = k - k_from, deadline = T0 + c * cfg->period_ns, wake, done;
+        double t = t0 + (double)k * h;
+        long long row = k % rows, next = (k + 1) % rows;
+        if (check && check() < 0) { rep->stopped = 1; break; }   /* a handler raised */
+        if (*cfg->stop) { rep->stopped = 1; break; }
+        sleep_until(deadline, cfg->busy_ns);
+        wake = now_ns();
+        latency_ns[c] = wake - deadline;
+        if (separate && posted > received) {     /* y of this step: the plant's previous step */
+            int got = wait_y(sh, child);
+            if (got) received++;
+            if (!got || sh->failed_k_set) {
+                rep->child_failed = 1;
+                *which = sh->failed_k_set ? sh->which : 5;
+                *status = sh->failed_k_set ? sh->status : 4;
+                result = sh->failed_k_set ? sh->failed_k : k;
+                break;
+            }
+        }
+        f = n_ports > 0 ? port_step(ports, 0, k, row, next, k_base, t, h, 0, status) : 0;
+        done = now_ns();
+        compute_ns[c] = done - wake;
+        if (f) { *which = f - 1; result = k; break; }
+        if (done > deadline + cfg->period_ns) {  /* late: the plant keeps the last command */
+            held[c] = 1;
+            rep->overruns++;
+        }
+        if (separate) {
+            sem_post(&sh->u_ready);
+            posted++;
+        } else
+            for (i = 1; i < n_ports; ++i) {
+                f = port_step(ports, i, k, row, next, k_base, t, h, held[c], status);
+                if (f) { *which = 4 * i + f - 1; result = k; break; }
+            }
+        end_ns[c] = now_ns() - deadline;
+        rep->cycles++;
+        if (result >= 0) break;
+    }
+    if (separate) {
+        while (result < 0 && posted > received) {   /* the plant's last steps */
+            if (!wait_y(sh, child) || sh->failed_k_set) {
+                rep->child_failed = 1;
+                *which = sh->failed_k_set ? sh->which : 5;
+                *status = sh->failed_k_set ? sh->status : 4;
+                result = sh->failed_k_set ? sh->failed_k : k_from + received;
+                break;
+            }
+            received++;
+        }
+        sh->quit = 1;
+        sem_post(&sh->u_ready);
+        waitpid(child, NULL, 0);
+        for (i = 0; i < 2; ++i) {               /* the rows back into the caller's buffers */
+            memcpy(orig_rows[i][0], shared_rows[i][0], sizes[i][0]);
+            memcpy(orig_rows[i][1], shared_rows[i][1], sizes[i][1]);
+            if (sizes[i][2]) memcpy(orig_rows[i][2], shared_rows[i][2], sizes[i][2]);
+            munmap(shared_rows[i][0], sizes[i][0] ? sizes[i][0] : 1);
+            munmap(shared_rows[i][1], sizes[i][1] ? sizes[i][1] : 1);
+            munmap(shared_rows[i][2], sizes[i][2] ? sizes[i][2] : 1);
+        }
+        memcpy(caller_held, held, (size_t)n_cycles);
+        munmap(held, (size_t)n_cycles ? (size_t)n_cycles : 1);
+        sem_destroy(&sh->u_ready);
+        sem_destroy(&sh->y_ready);
+        munmap(sh, sizeof(Shared));
+    }
+    if (cfg->fifo_priority > 0 && rep->fifo_granted) sched_setscheduler(0, old_policy, &old_prio);
+    if (cfg->cpu >= 0 && rep->pin_granted) sched_setaffinity(0, sizeof old_cpus, &old_cpus);
+    if (cfg->lock_memory && rep->lock_granted) munlockall();
+    return result;
+}
+#endif

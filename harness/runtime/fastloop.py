@@ -14,11 +14,12 @@ from pathlib import Path
 
 from .files import compile_c
 
-__all__ = ["loop", "Port", "ports_of"]
+__all__ = ["loop", "realtime_loop", "Port", "ports_of"]
 
 SOURCE = Path(__file__).resolve().parent / "fastloop.c"
 _P = ctypes.POINTER
 _LOOP = []
+_RT = []
 
 
 class Port(ctypes.Structure):
@@ -52,6 +53,12 @@ def _build():
     fn.argtypes = [_P(Port), ctypes.c_int, ctypes.c_longlong, ctypes.c_longlong, ctypes.c_longlong,
                    ctypes.c_longlong, ctypes.c_double, ctypes.c_double, _P(ctypes.c_int),
                    _P(ctypes.c_int)]
+    rt = getattr(lib, "fastloop_realtime", None)       # Linux only
+    if rt is not None:
+        rt.restype = ctypes.c_longlong
+        rt.argtypes = fn.argtypes + [ctypes.c_void_p, _P(ctypes.c_longlong), _P(ctypes.c_longlong),
+                                     _P(ctypes.c_longlong), _P(ctypes.c_ubyte), ctypes.c_void_p]
+    _RT.append(rt)
     return fn
 
 
@@ -63,6 +70,12 @@ def loop():
         except OSError:
             _LOOP.append(None)
     return _LOOP[0]
+
+
+def realtime_loop():
+    """The compiled ``fastloop_realtime`` (multiscale-fmu realtime), or None."""
+    loop()
+    return _RT[0] if _RT else None
 
 
 def ports_of(algorithm):

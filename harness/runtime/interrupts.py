@@ -12,12 +12,12 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "handled", "deferred", "check", "pending", "CHUNK", "name", "children_ignore_sigint"]
+__all__ = ["Interrupted", "handled", "deferred", "listening", "check", "pending", "CHUNK", "name", "children_ignore_sigint"]
 
 #: Most communication steps between two looks at a pending signal.
 CHUNK = 2048
 
-_state = {"deferred": 0, "pending": None}
+_state = {"deferred": 0, "pending": None, "listeners": []}
 
 
 def name(signum):
@@ -44,6 +44,8 @@ class Interrupted(BaseException):
 
 
 def _handler(signum, frame):
+    for listener in _state["listeners"]:
+        listener(signum)
     if _state["deferred"] and _state["pending"] is None:
         _state["pending"] = signum
         return
@@ -66,6 +68,17 @@ def handled():
         for s, h in old.items():
             signal.signal(s, h)
         _state["pending"] = None
+
+
+@contextmanager
+def listening(callback):
+    """In the block the handlers also call ``callback(signum)`` (C code that runs the handlers
+    each cycle, the realtime loop, learns of a signal so)."""
+    _state["listeners"].append(callback)
+    try:
+        yield
+    finally:
+        _state["listeners"].remove(callback)
 
 
 @contextmanager

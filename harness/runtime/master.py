@@ -168,7 +168,7 @@ class Algorithm:
                 p.fmu.get_boolean_at(p.bout_vrs, ctypes.addressof(p.bout_flat) + 4 * row * p.n_bout,
                                      p.n_bout)
 
-    def steps(self, k_from, k_to, recorder=None, progress=None):
+    def steps(self, k_from, k_to, recorder=None, progress=None, realtime=None):
         """Communication steps ``k_from .. k_to - 1``; raises FmuError at a failed call, and
         :class:`~.interrupts.Interrupted` between two chunks if a signal is pending.
 
@@ -179,7 +179,12 @@ class Algorithm:
         (also those before a failed call). The loop is the compiled one of
         :mod:`.fastloop` where a C compiler exists and every FMU's wrapper takes it
         (``COMPILED_LOOP``: its FMI version's prototypes), else the same calls from Python.
+        ``realtime``: a :class:`~.realtime.Config`: the steps against the wall clock, in one
+        chunk (the buffers must hold the whole run); their :class:`~.realtime.Timing` is
+        ``self.timing``.
         """
+        if realtime is not None:
+            return self._realtime_steps(k_from, k_to, recorder, realtime)
         fast = loop() if all(p.fmu.COMPILED_LOOP for p in self.sequence) else None
         ports = None
         if fast is not None:
@@ -209,6 +214,23 @@ class Algorithm:
             if progress:
                 progress(k, k_to)
             interrupts.check()
+
+    def _realtime_steps(self, k_from, k_to, recorder, config):
+        from . import realtime
+
+        if self.rows < k_to - k_from + 1 or any(isinstance(v, Source) for _, _, v, _ in self.sources):
+            raise ValueError("a realtime run keeps the whole record: rows = n_steps + 1, array signals")
+        if not all(p.fmu.COMPILED_LOOP for p in self.sequence):
+            raise ValueError("a realtime run needs FMUs the compiled loop can step (FMI 2.0, or "
+                             "FMI 3.0 without Event Mode or Scheduled Execution)")
+        failure, self.timing = realtime.steps(self, k_from, k_to, config)
+        done = k_from + self.timing.cycles if failure is None else failure[0]
+        if recorder is not None:
+            recorder.keep_range(k_from, done)
+        if failure is not None:
+            _, fmu, function, code = failure
+            fmu.check(function, code)
+        interrupts.check()
 
     def _python_steps(self, k_from, k_to, k_base):
         """The loop of fastloop.c in Python: None, or (step, fmu, function, status) of a failure."""
@@ -366,7 +388,8 @@ RING = 4097
 
 
 def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
-        start_values=None, progress=False, every=1, stream=None, observers=(), preview=0):
+        start_values=None, progress=False, every=1, stream=None, observers=(), preview=0,
+        realtime=None):
     """Initialize the FMUs, run ``n_steps`` communication steps, free them: the common lifecycle.
 
     Parameters
@@ -380,6 +403,8 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         ``{instance: {variable: value}}`` set in initialization mode.
     every, stream, observers, preview
         As for :class:`Recorder`.
+    realtime : :class:`~.realtime.Config`, optional
+        Step against the wall clock (the result's ``timing``: :class:`~.realtime.Timing`).
 
     Returns
     -------
@@ -406,7 +431,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
             values = {f.name: f.parameter_values() for f in fmus}
             interrupts.check()
             wall0 = time.perf_counter()
-            alg.steps(0, n_steps, recorder, bar)
+            alg.steps(0, n_steps, recorder, None if realtime else bar, realtime=realtime)
             step_wall = time.perf_counter() - wall0
         except (FmuError, interrupts.Interrupted) as exc:
             k = recorder.last + 1
@@ -414,6 +439,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
             partial = _result(recorder.table(k) if direct else recorder.table(), order, h, fmus,
                               every)
             partial.parameters = values
+            partial.timing = getattr(alg, "timing", None)
             where = f" at t = {t0 + k * h:.6g} s (step {k} of {n_steps})"
             if interrupts.pending() is not None:     # a second signal, inside an FMU
                 raise interrupts.Interrupted(interrupts.pending(), where, partial) from None
@@ -427,6 +453,7 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
     result = _result(recorder.table(n_steps) if direct else recorder.table(), order, h, fmus, every)
     result.step_wall_s = step_wall
     result.parameters = values
+    result.timing = getattr(alg, "timing", None)
     interrupts.check(" after the run's last step", result)   # a signal while the FMUs closed
     return result
 

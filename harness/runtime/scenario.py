@@ -140,7 +140,7 @@ def scenario_paths(sc, fmu_dir):
     return paths
 
 
-def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
+def simulate(sc, fmu_dir, progress=False, every=1, stream=None, realtime=None):
     """Run the scenario; return :class:`~multiscale_fmu.harness.runtime.master.Result` (raises RunError).
 
     ``every``: keep every K-th communication point (and the last); ``stream``:
@@ -148,7 +148,9 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
     then holds a preview of at most about PREVIEW rows). Either way the signals
     are drawn chunk by chunk and ``step``'s metrics are computed on every row
     as the run goes (``result.metrics``), so a long run's memory stays small
-    and its metrics are those of the whole record.
+    and its metrics are those of the whole record. ``realtime``: a
+    :class:`~.realtime.Config`: the steps against the wall clock (the signals drawn whole
+    first; the result's ``timing``).
     """
     if sc.mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
@@ -193,10 +195,13 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None):
                                                 ("plant", _inputs_outputs(plant, loop, signals, "plant")))
                  for v in vs]
         observers.append(StreamingMetrics(sc, loop, names, n, _Cp(loop, sc)))
+    if realtime is not None:               # drawn whole: the loop must not stop to draw them
+        signals = {key: source.take(n) for key, source in signals.items()}
     try:
         result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
                      start_values={"plant": start_plant}, progress=progress, every=every,
-                     stream=stream, observers=observers, preview=PREVIEW if stream is not None else 0)
+                     stream=stream, observers=observers, preview=PREVIEW if stream is not None else 0,
+                     realtime=realtime)
     except (RunError, Interrupted) as exc:     # the rows before it, with the loop's columns too
         if exc.partial is not None:
             exc.partial = _with_loop_columns(exc.partial, loop, sc)
