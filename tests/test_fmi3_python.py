@@ -5,6 +5,7 @@ and in the C host; the tentative sample of Event Mode, refusals that name the FM
 state machine, and FMU states that round-trip and refuse damage."""
 
 import dataclasses
+import os
 import shutil
 import xml.etree.ElementTree as ET
 import zipfile
@@ -294,9 +295,17 @@ def test_the_c_host_runs_the_python_fmi3_pair_as_the_harness_does(fmi3_dir, driv
              ("plant", "n_pos"): noise["n_pos"][0], ("plant", "n_vel"): noise["n_vel"][0]}
     run = run_host(fmu(fmi3_dir, "controller"), fmu(fmi3_dir, "plant"), inputs, n, sc.h, start,
                    platform="x86_64-linux", drive=drive)
+    # the host's embedded Python runs with a bare environment: where the harness's numpy is
+    # told to use other BLAS kernels (CI's lower-bound run sets OPENBLAS_CORETYPE) the host's
+    # design of the gains rounds differently in the last bits, so the bound is 1e-12 of each
+    # column's scale (test_c_host.py's); with the same kernels the runs are equal bit for bit
     compared = 0
+    exact = "OPENBLAS_CORETYPE" not in os.environ
     for column, values in run.columns.items():
         if column in result.columns:
-            assert np.array_equal(values[:n], result[column]), column
+            ours, theirs = values[:n], result[column]
+            scale = max(np.max(np.abs(theirs)), 1e-300)
+            assert np.max(np.abs(ours - theirs)) <= 1e-12 * scale, column
+            assert np.array_equal(ours, theirs) or not exact, column
             compared += 1
     assert compared == 10
