@@ -165,6 +165,8 @@ long long fastloop_steps(Port *ports, int n_ports, long long k_from, long long k
 #ifdef __linux__
 #include <dlfcn.h>
 #include <errno.h>
+#include <link.h>
+#include <stdio.h>
 #include <pthread.h>
 #include <sched.h>
 #include <semaphore.h>
@@ -236,6 +238,69 @@ static int wait_y(Shared *sh, pid_t child)
     return 0;
 }
 
+/* OpenBLAS's thread count in every copy of it the process has loaded (numpy's, scipy's: loaded
+ * RTLD_LOCAL, found by name); returns the first copy's count before. In the realtime loop BLAS
+ * runs on the calling thread: a forked child has none of the parent's BLAS workers, starts its
+ * own on its first call, and a SCHED_FIFO thread spinning for a worker of its own priority on
+ * its own CPU waits for ever (seen: the plant's first ZOH, scipy's expm, in the child). */
+static const char *const BLAS_SET[] = {"openblas_set_num_threads", "openblas_set_num_threads64_",
+                                       "scipy_openblas_set_num_threads", "scipy_openblas_set_num_threads64_"};
+static const char *const BLAS_GET[] = {"openblas_get_num_threads", "openblas_get_num_threads64_",
+                                       "scipy_openblas_get_num_threads", "scipy_openblas_get_num_threads64_"};
+typedef struct { int n, before; } BlasThreads;
+
+static int set_blas(struct dl_phdr_info *info, size_t size, void *data)
+{
+    BlasThreads *bt = (BlasThreads *)data;
+    void *lib;
+    size_t j;
+    (void)size;
+    if (!info->dlpi_name || !strstr(info->dlpi_name, "openblas")) return 0;
+    lib = dlopen(info->dlpi_name, RTLD_LAZY | RTLD_NOLOAD);
+    if (!lib) return 0;
+    for (j = 0; j < sizeof BLAS_SET / sizeof *BLAS_SET; ++j) {
+        void (*set)(int) = (void (*)(int))dlsym(lib, BLAS_SET[j]);
+        int (*get)(void) = (int (*)(void))dlsym(lib, BLAS_GET[j]);
+        if (!set) continue;
+        if (get && bt->before < 0) bt->before = get();
+        set(bt->n);
+    }
+    dlclose(lib);
+    return 0;
+}
+
+static int blas_threads(int n)
+{
+    BlasThreads bt = {n, -1};
+    dl_iterate_phdr(set_blas, &bt);
+    return bt.before;
+}
+
+/* After fork every private page is shared copy-on-write: the first write to each, in either
+ * process, faults and copies it, thousands of them in the first cycles of a Python process (a
+ * 200-ms stall, seen). The parent breaks the sharing up front, before the first deadline: its
+ * private writable mappings populated writable (MADV_POPULATE_WRITE, Linux 5.14; no data is
+ * touched); the child's pages are then its own. Returns the bytes populated. */
+#ifndef MADV_POPULATE_WRITE
+#define MADV_POPULATE_WRITE 23
+#endif
+static long long populate_private(void)
+{
+    FILE *maps = fopen("/proc/self/maps", "r");
+    char line[512], perms[8];
+    unsigned long start, end;
+    long long done = 0;
+    if (!maps) return 0;
+    while (fgets(line, sizeof line, maps)) {
+        if (sscanf(line, "%lx-%lx %7s", &start, &end, perms) != 3) continue;
+        if (perms[0] != 'r' || perms[1] != 'w' || perms[3] != 'p') continue;
+        if (strstr(line, "[vsyscall]") || strstr(line, "[vvar]")) continue;
+        if (madvise((void *)start, end - start, MADV_POPULATE_WRITE) == 0) done += (long long)(end - start);
+    }
+    fclose(maps);
+    return done;
+}
+
 /* Shared copies of the exchange rows of ports 0 and 1 (the caller's are copied in and out). */
 static void *share(void *data, size_t size)
 {
@@ -254,6 +319,9 @@ static void child_loop(Port *ports, long long k_from, long long k_to, long long 
     struct timespec ts;
     signal(SIGINT, SIG_IGN);
     signal(SIGTERM, SIG_IGN);
+    populate_private();                       /* no page faults in the loop (BLAS: one thread,
+                                                 set by the parent before the fork) */
+    sem_post(&sh->y_ready);                   /* ready: the parent starts the clock */
     for (k = k_from; k < k_to; ++k) {
         for (;;) {                              /* the command, or the parent's end */
             clock_gettime(CLOCK_REALTIME, &ts);
@@ -299,6 +367,7 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
     long long k, T0, result = -1, posted = 0, received = 0;
     int i, f, n_cycles = (int)(k_to - k_from), separate = cfg->plant_process && n_ports == 2;
 
+    int blas_before = blas_threads(1);
     memset(rep, 0, sizeof *rep);
     rep->child_cpu = -1;
     sched_getparam(0, &old_prio);
@@ -357,11 +426,18 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
             child_loop(local, k_from, k_to, rows, k_base, t0, h, held, sh);
         }
         if (child < 0) { *which = 4; *status = 3; rep->child_failed = 1; return k_from; }
+        populate_private();
+        if (!wait_y(sh, child)) {               /* the child's ready */
+            rep->child_failed = 1;
+            *which = 5;
+            *status = 4;
+            result = k_from;
+        }
         ports = local;
     }
     T0 = now_ns() + cfg->lead_ns;
-    for (k = k_from; k < k_to; ++k) {
-        long long c = k - k_from, deadline = T0 + c * cfg->period_ns, wake, done;
+    for (k = k_from; k < k_to && result < 0; ++k) {
+        long long c = k - k_from, deadline = T0 + c * cfg->period_ns, wake, wake_y, done;
         double t = t0 + (double)k * h;
         long long row = k % rows, next = (k + 1) % rows;
         if (check && check() < 0) { rep->stopped = 1; break; }   /* a handler raised */
@@ -380,9 +456,10 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
                 break;
             }
         }
+        wake_y = now_ns();
         f = n_ports > 0 ? port_step(ports, 0, k, row, next, k_base, t, h, 0, status) : 0;
         done = now_ns();
-        compute_ns[c] = done - wake;
+        compute_ns[c] = done - wake_y;
         if (f) { *which = f - 1; result = k; break; }
         if (done > deadline + cfg->period_ns) {  /* late: the plant keeps the last command */
             held[c] = 1;
@@ -431,6 +508,7 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
     if (cfg->fifo_priority > 0 && rep->fifo_granted) sched_setscheduler(0, old_policy, &old_prio);
     if (cfg->cpu >= 0 && rep->pin_granted) sched_setaffinity(0, sizeof old_cpus, &old_cpus);
     if (cfg->lock_memory && rep->lock_granted) munlockall();
+    if (blas_before > 0) blas_threads(blas_before);
     return result;
 }
 #endif
