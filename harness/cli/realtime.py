@@ -37,6 +37,9 @@ def add_parsers(add):
                    help="ask for SCHED_FIFO at this priority (default 80; 0: do not ask)")
     r.add_argument("--cpu", type=count(0), default=None,
                    help="pin the loop to this CPU (the plant's process goes to another)")
+    r.add_argument("--plant-cpu", type=count(0), default=None,
+                   help="pin the plant's process to this CPU (default: another than --cpu's; the "
+                        "same CPU spares a wake-up across CPUs each cycle)")
     r.add_argument("--no-mlock", action="store_true", help="do not ask for mlockall")
     r.add_argument("--same-process", action="store_true",
                    help="step the plant in the controller's process (default: a process of its own, "
@@ -55,10 +58,14 @@ def _config(args, h):
     period = (args.period_us * 1e-6) if args.period_us else h
     if args.busy_us * 1e-6 >= period:
         raise UsageError(f"argument --busy-us: must be shorter than the period ({period * 1e6:g} us)")
-    if args.cpu is not None and args.cpu >= (os.cpu_count() or 1):
-        raise UsageError(f"argument --cpu: this machine has CPUs 0..{(os.cpu_count() or 1) - 1}")
+    for option, cpu in (("--cpu", args.cpu), ("--plant-cpu", args.plant_cpu)):
+        if cpu is not None and cpu >= (os.cpu_count() or 1):
+            raise UsageError(f"argument {option}: this machine has CPUs 0..{(os.cpu_count() or 1) - 1}")
+    if args.plant_cpu is not None and args.same_process:
+        raise UsageError("argument --plant-cpu: the plant runs in this process (--same-process)")
     return Config(period_s=period, busy_s=args.busy_us * 1e-6, plant_process=not args.same_process,
-                  fifo_priority=args.priority, cpu=args.cpu, lock_memory=not args.no_mlock)
+                  fifo_priority=args.priority, cpu=args.cpu, lock_memory=not args.no_mlock,
+                  plant_cpu=args.plant_cpu)
 
 
 def _machine():
@@ -159,6 +166,7 @@ def run(args):
                                "h_s": sc.h},
                   "period_us": config.period_s * 1e6, "busy_us": config.busy_s * 1e6,
                   "plant": "own process" if config.plant_process else "same process",
+                  "cpu": config.cpu, "plant_cpu": config.plant_cpu,
                   "granted": granted, "machine": _machine(),
                   "loop": timing.summary(), "floor": floor.summary() if floor else None,
                   "status": metrics["status"], "equals_offline_run": bool(equal),

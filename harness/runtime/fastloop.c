@@ -186,6 +186,7 @@ typedef struct {
     int fifo_priority;               /* SCHED_FIFO at this priority (0: do not ask) */
     int cpu;                         /* pin the loop (and the child to another CPU) (-1: do not) */
     int lock_memory;                 /* mlockall */
+    int plant_cpu;                   /* the plant's process on this CPU (-1: another than cpu) */
     volatile int *stop;              /* set by the caller's signal handlers */
 } RtConfig;
 
@@ -413,8 +414,8 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
         sem_init(&sh->y_ready, 1, 0);
         child = fork();
         if (child == 0) {
-            if (cfg->cpu >= 0) {               /* the other CPU, if there is one */
-                int other = -1, c;
+            if (cfg->cpu >= 0 || cfg->plant_cpu >= 0) {   /* plant_cpu, or another CPU */
+                int other = cfg->plant_cpu, c;
                 for (c = 0; c < CPU_SETSIZE && other < 0; ++c)
                     if (c != cfg->cpu && CPU_ISSET(c, &old_cpus)) other = c;
                 if (other >= 0) {

@@ -31,7 +31,8 @@ class RtConfig(ctypes.Structure):
     _fields_ = [("period_ns", ctypes.c_longlong), ("busy_ns", ctypes.c_longlong),
                 ("lead_ns", ctypes.c_longlong), ("plant_process", ctypes.c_int),
                 ("fifo_priority", ctypes.c_int), ("cpu", ctypes.c_int),
-                ("lock_memory", ctypes.c_int), ("stop", ctypes.POINTER(ctypes.c_int))]
+                ("lock_memory", ctypes.c_int), ("plant_cpu", ctypes.c_int),
+                ("stop", ctypes.POINTER(ctypes.c_int))]
 
 
 class RtReport(ctypes.Structure):
@@ -49,8 +50,9 @@ class Config:
     for real time); ``busy_s``: busy-wait this long before each deadline; ``plant_process``:
     the plant in a process of its own; ``fifo_priority``: ask for SCHED_FIFO at this priority
     (0: do not); ``cpu``: pin the loop to this CPU (None: do not; the plant's process then
-    goes to another); ``lock_memory``: mlockall; ``lead_s``: the first deadline this long after
-    the start."""
+    goes to another); ``plant_cpu``: the plant's process on this CPU (None: another than
+    ``cpu`` when ``cpu`` is given, else not pinned); ``lock_memory``: mlockall; ``lead_s``: the
+    first deadline this long after the start."""
 
     period_s: float
     busy_s: float = 0.0
@@ -59,12 +61,14 @@ class Config:
     cpu: int = None
     lock_memory: bool = True
     lead_s: float = 0.01
+    plant_cpu: int = None
 
     def c(self, stop):
         return RtConfig(int(round(self.period_s * 1e9)), int(round(self.busy_s * 1e9)),
                         int(round(self.lead_s * 1e9)), int(self.plant_process),
                         int(self.fifo_priority), -1 if self.cpu is None else int(self.cpu),
-                        int(self.lock_memory), ctypes.pointer(stop))
+                        int(self.lock_memory), -1 if self.plant_cpu is None else int(self.plant_cpu),
+                        ctypes.pointer(stop))
 
 
 @dataclass
