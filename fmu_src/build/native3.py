@@ -21,10 +21,10 @@ __all__ = ["build_native3", "native3_sources", "SOURCES3", "PLATFORMS3"]
 
 #: The FMI 3.0 binding (fmi2_checksum.h, FMI-neutral, is shared with the FMI 2.0 one).
 BINDING3 = {"fmi3_native.c": "fmi3", "fmi3_states.h": "fmi3", "fmi3_helpers.h": "fmi3",
-            "fmi3_generic.h": "fmi3", "fmi2_checksum.h": "fmi2"}
+            "fmi3_generic.h": "fmi3", "fmi3_clock.h": "fmi3", "fmi2_checksum.h": "fmi2"}
 COMMON3 = ("fmi3_native.c", "variables.c", "rules.c", "linalg.c", "design.c")
 SOURCES3 = {"controller": COMMON3 + ("controller.c",), "plant": COMMON3 + ("plant.c",)}
-HEADERS3 = {kind: ("native.h", "internal.h", "fmi3_states.h", "fmi3_helpers.h", "fmi3_generic.h",
+HEADERS3 = {kind: ("native.h", "internal.h", "fmi3_states.h", "fmi3_helpers.h", "fmi3_generic.h", "fmi3_clock.h",
                    "fmi2_checksum.h", "linalg.h",
                    "design.h", f"{kind}_state.h") for kind in ("controller", "plant")}
 #: FMI 3.0 platform tuples of the binaries.

@@ -153,10 +153,8 @@ enum { IF_CO_SIMULATION = 1, IF_SCHEDULED = 2 };
 
 #define MACHINE(in) ((in)->machine)
 #define FAILURE(in) ((in)->failure)
+#define NOTE_CALL(in, function) ((in)->calling = (function))   /* messages of the slave name it */
 #include "fmi3_helpers.h"
-
-#define BEGIN3(function) BEGIN(function); in->calling = #function
-#define BEGIN3_MASK(function, mask) BEGIN_MASK(function, mask); in->calling = #function
 
 /* A call of the shim failed: the slave or the shim logged why (through relay). */
 static fmi3Status inner_failed(Instance *in, fmi2Status status)
@@ -391,7 +389,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
-    BEGIN3(fmi3EnterInitializationMode);
+    BEGIN(fmi3EnterInitializationMode);
     if (!isfinite(startTime))
         return failf(in, "fmi3EnterInitializationMode: startTime must be finite, got %g", startTime);
     if (stopTimeDefined && !(stopTime >= startTime))
@@ -410,7 +408,7 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
-    BEGIN3(fmi3ExitInitializationMode);
+    BEGIN(fmi3ExitInitializationMode);
     INNER(fmi2ExitInitializationMode(in->c));
 #if HAS_CLOCK
     {
@@ -428,7 +426,7 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    BEGIN3(fmi3EnterEventMode);
+    BEGIN(fmi3EnterEventMode);
     if (!in->event_mode_used)
         return fail(in, "fmi3EnterEventMode: the instance was made with eventModeUsed = false");
     in->machine = ST_EVENT_MODE;
@@ -441,7 +439,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
 {
-    BEGIN3(fmi3UpdateDiscreteStates);
+    BEGIN(fmi3UpdateDiscreteStates);
     if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged ||
         !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
         return fail(in, "fmi3UpdateDiscreteStates: NULL output pointer");
@@ -467,7 +465,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    BEGIN3(fmi3EnterStepMode);
+    BEGIN(fmi3EnterStepMode);
     if (in->clock_active)
         return failf(in, "fmi3EnterStepMode: sample was activated at t = %.17g and "
                      "fmi3UpdateDiscreteStates was not called (it must be called at least once per "
@@ -478,7 +476,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    BEGIN3(fmi3Terminate);
+    BEGIN(fmi3Terminate);
     if (!drop_tentative(in)) return fmi3Error;
     INNER(fmi2Terminate(in->c));
     in->machine = ST_TERMINATED;
@@ -487,7 +485,7 @@ fmi3Status fmi3Terminate(fmi3Instance instance)
 
 fmi3Status fmi3Reset(fmi3Instance instance)
 {
-    BEGIN3(fmi3Reset);
+    BEGIN(fmi3Reset);
     INNER(fmi2Reset(in->c));
     if (in->before) shim.fmi2FreeFMUstate(in->c, &in->before);
     defaults(in);
@@ -540,7 +538,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 {
     size_t k;
     int clocked = 0;
-    BEGIN3_MASK(fmi3GetFloat64, MASK_GET);
+    BEGIN_MASK(fmi3GetFloat64, MASK_GET);
     if (!arrays(in, "fmi3GetFloat64", vr, nvr, values, nValues)) return fmi3Error;
     for (k = 0; k < nvr; ++k) {
         if (vr[k] != VR_TIME && !find(vr[k], 'R'))
@@ -567,7 +565,7 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
                         fmi3Int32 values[], size_t nValues)
 {
     size_t k;
-    BEGIN3_MASK(fmi3GetInt32, MASK_GET);
+    BEGIN_MASK(fmi3GetInt32, MASK_GET);
     if (!arrays(in, "fmi3GetInt32", vr, nvr, values, nValues)) return fmi3Error;
     for (k = 0; k < nvr; ++k)
         if (!find(vr[k], 'I'))
@@ -581,7 +579,7 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     size_t k;
     fmi2Boolean small[16], *ints = small;
     fmi2Status status;
-    BEGIN3_MASK(fmi3GetBoolean, MASK_GET);
+    BEGIN_MASK(fmi3GetBoolean, MASK_GET);
     if (!arrays(in, "fmi3GetBoolean", vr, nvr, values, nValues)) return fmi3Error;
     for (k = 0; k < nvr; ++k)
         if (!find(vr[k], 'B'))
@@ -635,7 +633,7 @@ static int settable(Instance *in, const char *function, fmi3ValueReference vr, c
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues)
 {
-    BEGIN3_MASK(fmi3SetFloat64, MASK_SET);
+    BEGIN_MASK(fmi3SetFloat64, MASK_SET);
     CHECK_SETTABLE(fmi3SetFloat64, 'R', "a Float64");
     INNER(fmi2SetReal(in->c, vr, nvr, values));
     return fmi3OK;
@@ -644,7 +642,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int32 values[], size_t nValues)
 {
-    BEGIN3_MASK(fmi3SetInt32, MASK_SET);
+    BEGIN_MASK(fmi3SetInt32, MASK_SET);
     CHECK_SETTABLE(fmi3SetInt32, 'I', "an Int32");
     INNER(fmi2SetInteger(in->c, vr, nvr, values));
     return fmi3OK;
@@ -656,7 +654,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     size_t k;
     fmi2Boolean small[16], *ints = small;
     fmi2Status status;
-    BEGIN3_MASK(fmi3SetBoolean, MASK_SET);
+    BEGIN_MASK(fmi3SetBoolean, MASK_SET);
     CHECK_SETTABLE(fmi3SetBoolean, 'B', "a Boolean");
     if (nvr > 16 && !(ints = (fmi2Boolean *)malloc(nvr * sizeof *ints)))
         return failf(in, "fmi3SetBoolean: out of memory");
@@ -668,38 +666,6 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
 }
 
 /* ---- Clocks ------------------------------------------------------------------------ */
-
-fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Clock values[])
-{
-    size_t k;
-    BEGIN3(fmi3GetClock);
-    if (!clock_arrays(in, "fmi3GetClock", vr, nvr, values, values)) return fmi3Error;
-    for (k = 0; k < nvr; ++k) values[k] = in->clock_active ? fmi3ClockActive : fmi3ClockInactive;
-    return fmi3OK;
-}
-
-fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Clock values[])
-{
-    size_t k;
-    BEGIN3(fmi3SetClock);
-    if (!clock_arrays(in, "fmi3SetClock", vr, nvr, values, values)) return fmi3Error;
-    for (k = 0; k < nvr; ++k) {
-        if (!values[k])
-            return failf(in, "fmi3SetClock: sample cannot be deactivated (canBeDeactivated = false)");
-#if HAS_CLOCK
-        if (in->clock_active) continue;                /* already active at this instant */
-        if (!at_tick(in, in->t_next))
-            return failf(in, "fmi3SetClock: sample does not tick at t = %.17g: its next tick is at "
-                         "%.17g (it ticks at t0 + k Ts, t0 = %.17g, Ts = %.17g, once per tick)",
-                         in->t_next, next_tick(in), in->t0, in->Ts);
-        in->clock_active = 1;
-        in->clock_computed = 0;
-#endif
-    }
-    return fmi3OK;
-}
 
 /* The interval of sample: the parameter Ts (as set, in Initialization Mode; the law's after). */
 static int interval_of(Instance *in, const char *function, double *ts)
@@ -725,95 +691,10 @@ static int interval_of(Instance *in, const char *function, double *ts)
     return 0;
 }
 
-/* fmi3GetInterval*: in Initialization Mode and Event Mode; in Clock Activation Mode only
- * tunable and changing Clocks, in Clock Update Mode only countdown Clocks may be inquired. */
-static int interval_allowed(Instance *in, const char *function)
-{
-    if (in->machine == ST_CLOCK_ACTIVATION || in->machine == ST_CLOCK_UPDATE) {
-        failf(in, "%s: sample is a fixed periodic Clock: its interval is inquired in Initialization "
-              "Mode (in %s only %s Clocks may be)", function, FMI3_STATE_NAME(in->machine),
-              in->machine == ST_CLOCK_ACTIVATION ? "tunable and changing" : "countdown");
-        return 0;
-    }
-    return 1;
-}
-
-static fmi3IntervalQualifier qualifier(Instance *in, double ts)
-{
-    if (in->interval_reported == ts) return fmi3IntervalUnchanged;
-    in->interval_reported = ts;
-    return fmi3IntervalChanged;
-}
-
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
-{
-    size_t k;
-    double ts;
-    BEGIN3(fmi3GetIntervalDecimal);
-    if (!clock_arrays(in, "fmi3GetIntervalDecimal", vr, nvr, intervals, qualifiers)) return fmi3Error;
-    if (!nvr) return fmi3OK;
-    if (!interval_allowed(in, "fmi3GetIntervalDecimal") ||
-        !interval_of(in, "fmi3GetIntervalDecimal", &ts)) return fmi3Error;
-    for (k = 0; k < nvr; ++k) {
-        intervals[k] = ts;
-        qualifiers[k] = qualifier(in, ts);
-    }
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[])
-{
-    size_t k;
-    double ts;
-    fmi3UInt64 c, r;
-    BEGIN3(fmi3GetIntervalFraction);
-    if (!clock_arrays(in, "fmi3GetIntervalFraction", vr, nvr, counters, resolutions)) return fmi3Error;
-    if (!nvr) return fmi3OK;
-    if (!qualifiers) return failf(in, "fmi3GetIntervalFraction: NULL qualifiers");
-    if (!interval_allowed(in, "fmi3GetIntervalFraction") ||
-        !interval_of(in, "fmi3GetIntervalFraction", &ts)) return fmi3Error;
-    if (!fraction_of(ts, &c, &r))
-        return failf(in, "fmi3GetIntervalFraction: Ts = %.17g is no fraction counter / resolution "
-                     "with resolution <= 2^53: use fmi3GetIntervalDecimal", ts);
-    for (k = 0; k < nvr; ++k) {
-        counters[k] = c;
-        resolutions[k] = r;
-        qualifiers[k] = qualifier(in, ts);
-    }
-    return fmi3OK;
-}
-
-/* The shift of sample is 0: its first tick is at the start time. */
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                               fmi3Float64 shifts[])
-{
-    size_t k;
-    BEGIN3(fmi3GetShiftDecimal);
-    if (!clock_arrays(in, "fmi3GetShiftDecimal", vr, nvr, shifts, shifts)) return fmi3Error;
-    for (k = 0; k < nvr; ++k) shifts[k] = 0.0;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                fmi3UInt64 counters[], fmi3UInt64 resolutions[])
-{
-    size_t k;
-    double ts;
-    fmi3UInt64 c, r = 1;
-    BEGIN3(fmi3GetShiftFraction);
-    if (!clock_arrays(in, "fmi3GetShiftFraction", vr, nvr, counters, resolutions)) return fmi3Error;
-    if (!nvr) return fmi3OK;
-    if (!interval_of(in, "fmi3GetShiftFraction", &ts)) return fmi3Error;
-    if (!fraction_of(ts, &c, &r)) r = 1;
-    for (k = 0; k < nvr; ++k) {
-        counters[k] = 0;
-        resolutions[k] = r;
-    }
-    return fmi3OK;
-}
+#define T_NOW(in) ((in)->t_next)
+#define T0(in) ((in)->t0)
+#define TS(in) ((in)->Ts)
+#include "fmi3_clock.h"
 
 /* ---- stepping ---------------------------------------------------------------------- */
 
@@ -822,7 +703,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn,
                       fmi3Float64 *lastSuccessfulTime)
 {
-    BEGIN3(fmi3DoStep);
+    BEGIN(fmi3DoStep);
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
         return fail(in, "fmi3DoStep: NULL output pointer");
     *eventHandlingNeeded = fmi3False;
@@ -860,7 +741,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 t, fmi3Float64 h,
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    BEGIN3(fmi3ActivateModelPartition);
+    BEGIN(fmi3ActivateModelPartition);
     if (!HAS_CLOCK || clockReference != VR_SAMPLE)
         return not_a_clock(in, "fmi3ActivateModelPartition", clockReference);
 #if HAS_CLOCK
@@ -920,7 +801,7 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *state)
     Snapshot *snap;
     Fields *f;
     fmi2FMUstate inner = NULL;
-    BEGIN3_MASK(fmi3GetFMUState, MASK_FMU_STATE);
+    BEGIN_MASK(fmi3GetFMUState, MASK_FMU_STATE);
     if (!state) return failf(in, "fmi3GetFMUState: NULL state pointer");
     if (*state && !snapshot_of(*state)) return failf(in, "fmi3GetFMUState: not a state of this FMU");
     if (!drop_tentative(in)) return fmi3Error;     /* a state holds no tentative sample */
@@ -958,7 +839,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
 {
     const Snapshot *snap = snapshot_of(state);
     const Fields *f;
-    BEGIN3_MASK(fmi3SetFMUState, MASK_FMU_STATE);
+    BEGIN_MASK(fmi3SetFMUState, MASK_FMU_STATE);
     if (!snap) return failf(in, "fmi3SetFMUState: not a state of this FMU");
     f = &snap->f;
     if (f->interface != in->interface)
@@ -987,7 +868,7 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state)
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state)
 {
     Snapshot *snap;
-    BEGIN3_MASK(fmi3FreeFMUState, MASK_FMU_STATE);
+    BEGIN_MASK(fmi3FreeFMUState, MASK_FMU_STATE);
     if (!state || !*state) return fmi3OK;
     if (!(snap = snapshot_of(*state))) return failf(in, "fmi3FreeFMUState: not a state of this FMU");
     if (snap->inner) shim.fmi2FreeFMUstate(in->c, &snap->inner);
@@ -1001,7 +882,7 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState state,
 {
     const Snapshot *snap = snapshot_of(state);
     size_t inner = 0;
-    BEGIN3_MASK(fmi3SerializedFMUStateSize, MASK_FMU_STATE);
+    BEGIN_MASK(fmi3SerializedFMUStateSize, MASK_FMU_STATE);
     if (!snap || !size) return failf(in, "fmi3SerializedFMUStateSize: NULL state or size");
     INNER(fmi2SerializedFMUstateSize(in->c, snap->inner, &inner));
     *size = HEADER_SIZE + sizeof(Fields) + inner;
@@ -1016,7 +897,7 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState state, fmi3
     unsigned long long sum;
     size_t inner = 0;
     fmi3Byte *p = bytes;
-    BEGIN3_MASK(fmi3SerializeFMUState, MASK_FMU_STATE);
+    BEGIN_MASK(fmi3SerializeFMUState, MASK_FMU_STATE);
     if (!snap) return failf(in, "fmi3SerializeFMUState: not a state of this FMU");
     INNER(fmi2SerializedFMUstateSize(in->c, snap->inner, &inner));
     if (!bytes || size < HEADER_SIZE + sizeof(Fields) + inner)
@@ -1065,7 +946,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[]
     Snapshot *snap;
     Fields f;
     fmi2FMUstate inner = NULL;
-    BEGIN3_MASK(fmi3DeserializeFMUState, MASK_FMU_STATE);
+    BEGIN_MASK(fmi3DeserializeFMUState, MASK_FMU_STATE);
     if (!bytes || !state) return failf(in, "fmi3DeserializeFMUState: NULL bytes or state pointer");
     if (*state && !snapshot_of(*state)) return failf(in, "fmi3DeserializeFMUState: not a state of this FMU");
     if (size <= HEADER_SIZE + sizeof(Fields) || memcmp(bytes, SERIAL_MAGIC, sizeof SERIAL_MAGIC) != 0)

@@ -91,10 +91,14 @@ static int allowed(Instance *in, const char *function, int mask)
     return 0;
 }
 
+#ifndef NOTE_CALL
+#define NOTE_CALL(in, function) ((void)0)  /* the Python binding keeps the FMI 3.0 call's name */
+#endif
 #define BEGIN_MASK(function, mask)                                 \
     Instance *in = (Instance *)instance;                           \
     if (!in) return fmi3Error;                                     \
-    if (!allowed(in, #function, mask)) return fmi3Error
+    if (!allowed(in, #function, mask)) return fmi3Error;           \
+    NOTE_CALL(in, #function)
 
 #define BEGIN(function) BEGIN_MASK(function, MASK_##function)
 
