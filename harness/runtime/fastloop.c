@@ -193,10 +193,11 @@ typedef struct {
 typedef struct {
     int fifo_granted, fifo_errno;
     int lock_granted, lock_errno;
-    int pin_granted, pin_errno, child_cpu;
+    int pin_granted, pin_errno;
     long long cycles, overruns;
     int stopped;
-    int child_failed;                /* the plant's process died or its call failed */
+    int child_failed;                /* 1: the plant's call failed (which, status); 2: its
+                                        process ended or fell silent */
 } RtReport;
 
 typedef struct {
@@ -370,7 +371,6 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
 
     int blas_before = blas_threads(1);
     memset(rep, 0, sizeof *rep);
-    rep->child_cpu = -1;
     sched_getparam(0, &old_prio);
     sched_getaffinity(0, sizeof old_cpus, &old_cpus);
     if (cfg->lock_memory) {
@@ -426,10 +426,10 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
             }
             child_loop(local, k_from, k_to, rows, k_base, t0, h, held, sh);
         }
-        if (child < 0) { *which = 4; *status = 3; rep->child_failed = 1; return k_from; }
+        if (child < 0) { *which = 4; *status = 3; rep->child_failed = 2; return k_from; }
         populate_private();
         if (!wait_y(sh, child)) {               /* the child's ready */
-            rep->child_failed = 1;
+            rep->child_failed = 2;
             *which = 5;
             *status = 4;
             result = k_from;
@@ -450,7 +450,7 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
             int got = wait_y(sh, child);
             if (got) received++;
             if (!got || sh->failed_k_set) {
-                rep->child_failed = 1;
+                rep->child_failed = sh->failed_k_set ? 1 : 2;
                 *which = sh->failed_k_set ? sh->which : 5;
                 *status = sh->failed_k_set ? sh->status : 4;
                 result = sh->failed_k_set ? sh->failed_k : k;
@@ -481,7 +481,7 @@ long long fastloop_realtime(Port *ports, int n_ports, long long k_from, long lon
     if (separate) {
         while (result < 0 && posted > received) {   /* the plant's last steps */
             if (!wait_y(sh, child) || sh->failed_k_set) {
-                rep->child_failed = 1;
+                rep->child_failed = sh->failed_k_set ? 1 : 2;
                 *which = sh->failed_k_set ? sh->which : 5;
                 *status = sh->failed_k_set ? sh->status : 4;
                 result = sh->failed_k_set ? sh->failed_k : k_from + received;

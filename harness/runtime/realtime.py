@@ -39,7 +39,7 @@ class RtReport(ctypes.Structure):
     _fields_ = [("fifo_granted", ctypes.c_int), ("fifo_errno", ctypes.c_int),
                 ("lock_granted", ctypes.c_int), ("lock_errno", ctypes.c_int),
                 ("pin_granted", ctypes.c_int), ("pin_errno", ctypes.c_int),
-                ("child_cpu", ctypes.c_int), ("cycles", ctypes.c_longlong),
+                ("cycles", ctypes.c_longlong),
                 ("overruns", ctypes.c_longlong), ("stopped", ctypes.c_int),
                 ("child_failed", ctypes.c_int)]
 
@@ -151,11 +151,12 @@ def steps(algorithm, k_from, k_to, config):
                                                  algorithm.rows, k_from, algorithm.t0, algorithm.h,
                                                  config)
     failure = None
-    if failed >= 0:
+    if report.child_failed == 2:               # no call failed: the plant's process is gone
+        plant = algorithm.sequence[1].fmu
+        failure = (failed, plant, f"{plant.CALLS[1]} (its process ended or fell silent)", 3)
+    elif failed >= 0:
         culprit = algorithm.sequence[which // 4].fmu
         failure = (failed, culprit, culprit.CALLS[which % 4], status)
-        if report.child_failed and which % 4 not in (0, 1, 2, 3):
-            failure = (failed, culprit, "the plant's process (it ended)", 3)
     return failure, timing
 
 
