@@ -745,20 +745,7 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
     if (!HAS_CLOCK || clockReference != VR_SAMPLE)
         return not_a_clock(in, "fmi3ActivateModelPartition", clockReference);
 #if HAS_CLOCK
-    if (!isfinite(activationTime))
-        return failf(in, "fmi3ActivateModelPartition: expected a finite activationTime, got %g",
-                     activationTime);
-    if (in->stop_set && activationTime > in->stop + 1e-9 * (in->Ts + fabs(in->stop)))
-        return failf(in, "fmi3ActivateModelPartition: activationTime = %.17g is after stopTime = %.17g",
-                     activationTime, in->stop);
-    if (activationTime > next_tick(in) + 1e-6 * in->Ts)
-        return failf(in, "fmi3ActivateModelPartition: the tick of sample at %.17g was not activated "
-                     "(activationTime = %.17g): the importer activates every tick t0 + k Ts, "
-                     "t0 = %.17g, Ts = %.17g", next_tick(in), activationTime, in->t0, in->Ts);
-    if (!at_tick(in, activationTime))
-        return failf(in, "fmi3ActivateModelPartition: activationTime = %.17g is not the next tick of "
-                     "sample, %.17g (ticks t0 + k Ts, t0 = %.17g, Ts = %.17g, each activated once, "
-                     "in increasing time)", activationTime, next_tick(in), in->t0, in->Ts);
+    if (!activation_ok(in, activationTime)) return fmi3Error;
     if (!sample_now(in)) return fmi3Error;
     in->k += 1.0;
     in->t_next = activationTime;

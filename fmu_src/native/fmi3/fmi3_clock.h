@@ -2,8 +2,8 @@
  * The Clock functions of both FMI 3.0 bindings (the controller's input Clock `sample`): see
  * fmi3_helpers.h. The including file defines, before it: at_tick, next_tick and interval_of
  * (where the Clock's state lives), T_NOW(in), T0(in), TS(in) (the communication point, the
- * first tick and the interval), and the Instance fields clock_active, clock_computed and
- * interval_reported.
+ * first tick and the interval), and the Instance fields clock_active, clock_computed,
+ * interval_reported, stop_set and stop.
  */
 #ifndef FMI3_CLOCK_H
 #define FMI3_CLOCK_H
@@ -132,5 +132,28 @@ fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference 
     }
     return fmi3OK;
 }
+
+#if HAS_CLOCK
+/* fmi3ActivateModelPartition's activationTime: finite, not after the stop time, the next tick
+ * (not a skipped one, not one off the ticks). 0 (refused, logged) or 1. */
+static int activation_ok(Instance *in, double activationTime)
+{
+    if (!isfinite(activationTime))
+        return !failf(in, "fmi3ActivateModelPartition: expected a finite activationTime, got %g",
+                      activationTime);
+    if (in->stop_set && activationTime > in->stop + 1e-9 * (TS(in) + fabs(in->stop)))
+        return !failf(in, "fmi3ActivateModelPartition: activationTime = %.17g is after stopTime = %.17g",
+                      activationTime, in->stop);
+    if (activationTime > next_tick(in) + 1e-6 * TS(in))
+        return !failf(in, "fmi3ActivateModelPartition: the tick of sample at %.17g was not activated "
+                      "(activationTime = %.17g): the importer activates every tick t0 + k Ts, "
+                      "t0 = %.17g, Ts = %.17g", next_tick(in), activationTime, T0(in), TS(in));
+    if (!at_tick(in, activationTime))
+        return !failf(in, "fmi3ActivateModelPartition: activationTime = %.17g is not the next tick of "
+                      "sample, %.17g (ticks t0 + k Ts, t0 = %.17g, Ts = %.17g, each activated once, "
+                      "in increasing time)", activationTime, next_tick(in), T0(in), TS(in));
+    return 1;
+}
+#endif
 
 #endif

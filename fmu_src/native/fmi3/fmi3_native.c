@@ -610,20 +610,7 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
     if (!HAS_CLOCK || clockReference != VR_SAMPLE)
         return not_a_clock(in, "fmi3ActivateModelPartition", clockReference);
 #if HAS_CLOCK
-    if (!isfinite(activationTime))
-        return failf(in, "fmi3ActivateModelPartition: expected a finite activationTime, got %g",
-                     activationTime);
-    if (in->stop_set && activationTime > in->stop + 1e-9 * (in->st.m.Ts + fabs(in->stop)))
-        return failf(in, "fmi3ActivateModelPartition: activationTime = %.17g is after stopTime = %.17g",
-                     activationTime, in->stop);
-    if (activationTime > next_tick(in) + 1e-6 * in->st.m.Ts)
-        return failf(in, "fmi3ActivateModelPartition: the tick of sample at %.17g was not activated "
-                     "(activationTime = %.17g): the importer activates every tick t0 + k Ts, "
-                     "t0 = %.17g, Ts = %.17g", next_tick(in), activationTime, in->st.m.t0, in->st.m.Ts);
-    if (!at_tick(in, activationTime))
-        return failf(in, "fmi3ActivateModelPartition: activationTime = %.17g is not the next tick of "
-                     "sample, %.17g (ticks t0 + k Ts, t0 = %.17g, Ts = %.17g, each activated once, "
-                     "in increasing time)", activationTime, next_tick(in), in->st.m.t0, in->st.m.Ts);
+    if (!activation_ok(in, activationTime)) return fmi3Error;
     if (!sample_now(in, "fmi3ActivateModelPartition", 1)) return fmi3Error;
     in->st.t_next = activationTime;
 #else
