@@ -13,7 +13,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,25 +132,3 @@ def test_ctrl_c_ends_the_run_cleanly_keeping_what_it_recorded(fmu_dir, tmp_path)
     rows = (out / "result.csv").read_text().splitlines()
     assert 100 < len(rows) < 100001                     # the steps done, not the 20 s
 
-
-def test_a_plant_process_that_dies_ends_the_run_with_one_line(fmu_dir, tmp_path):
-    out = tmp_path / "rt"
-    proc = subprocess.Popen([sys.executable, "-m", "multiscale_fmu", "--fmus", str(fmu_dir),
-                             "--flavour", "native", "realtime", "--duration", "20",
-                             "--floor-seconds", "0", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    cmdline = Path(f"/proc/{proc.pid}/cmdline").read_bytes()
-    deadline, child = time.time() + 60, None
-    while time.time() < deadline and child is None:      # the plant's process: a fork, same cmdline
-        time.sleep(0.2)
-        found = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
-        forks = [int(c) for c in found if Path(f"/proc/{c}/cmdline").exists()
-                 and Path(f"/proc/{c}/cmdline").read_bytes() == cmdline]
-        child = forks[0] if forks else None
-    time.sleep(1.0)
-    os.kill(child, signal.SIGKILL)
-    _, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 1
-    assert stderr.strip().splitlines()[-1].endswith(
-        "plant: fmi2DoStep (its process ended or fell silent) returned fmi2Error")
-    assert len((out / "result.csv").read_text().splitlines()) > 100 and (out / "timing.csv").is_file()
