@@ -16,9 +16,13 @@ import math
 __all__ = ["matvec", "exceeds"]
 
 
-def matvec(M):
+def matvec(M, split=None):
     """``f(z) -> [row . z for row in M]`` (lists of floats) for a fixed matrix ``M`` (rows of
-    finite numbers, at least one column); ``f.rows`` is ``M`` as tuples of floats."""
+    finite numbers, at least one column); ``f.rows`` is ``M`` as tuples of floats.
+
+    ``split=(k, r)``: ``f(a, b) -> (out[:r], out[r:])`` with ``z = a + b`` (``a`` of length
+    ``k``): the same sums, without joining the inputs and slicing the output (a sampled law's
+    ``[u; s_next] = M [s; w]``)."""
     rows = tuple(tuple(float(c) for c in row) for row in M)
     m = len(rows[0]) if rows else 0
     if any(len(row) != m for row in rows) or (rows and m == 0):
@@ -26,9 +30,17 @@ def matvec(M):
     if not all(math.isfinite(c) for row in rows for c in row):
         raise ValueError("matvec: the matrix must be finite")
     names = [f"z{j}" for j in range(m)]
-    body = ", ".join(" + ".join(f"{c!r} * {z}" for c, z in zip(row, names)) for row in rows)
-    unpack = f"    {', '.join(names)}, = z\n" if m else ""
-    source = f"def matvec(z):\n{unpack}    return [{body}]\n"
+    sums = [" + ".join(f"{c!r} * {z}" for c, z in zip(row, names)) for row in rows]
+    if split is None:
+        unpack = f"    {', '.join(names)}, = z\n" if m else ""
+        source = f"def matvec(z):\n{unpack}    return [{', '.join(sums)}]\n"
+    else:
+        k, r = split
+        if not (0 < k < m and 0 <= r <= len(rows)):
+            raise ValueError(f"matvec: split {split} does not fit a {len(rows)} x {m} matrix")
+        source = (f"def matvec(a, b):\n    {', '.join(names[:k])}, = a\n"
+                  f"    {', '.join(names[k:])}, = b\n"
+                  f"    return [{', '.join(sums[:r])}], [{', '.join(sums[r:])}]\n")
     scope = {}
     exec(compile(source, "<matvec>", "exec"), scope)       # noqa: S102 (numbers only)
     f = scope["matvec"]

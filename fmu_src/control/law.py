@@ -181,6 +181,7 @@ class SampledLaw:
         M = np.block([[Cu, Du], [As, Bs]])
         self._rows = tuple(tuple(row) for row in M.tolist())
         self._matvec = matvec(self._rows)           # out = M [s; w], compiled once
+        self._unlimited = matvec(self._rows, split=(self.n + self.p, self.r))   # (u, s_next)
         # a limit of 0 or INF is none (plant.no_limit): INF from here on, so both give the
         # same arithmetic, bit for bit
         self.u_max = [math.inf] * self.r if u_max is None else [as_limit(v) for v in u_max]
@@ -384,8 +385,7 @@ class SampledLaw:
         Updates the state to ``s[k+1]`` and returns ``u[k]`` (a list of r floats).
         """
         if not self.limited:                      # the paper's law: M [s; w], nothing else
-            out = self._matvec(self.s + w)
-            self.u, self.s = out[:self.r], out[self.r:]
+            self.u, self.s = self._unlimited(self.s, w)
             return self.u
         z, z_m, out = self._linear(w)
         u, s_next = self._limit(z_m, out[:self.r], out[self.r:], self._ki)

@@ -497,7 +497,7 @@ class PlantStepper:
             if h != self._h:
                 self._h, self._rows_h = h, self.rows(h)
             x = self._rows_h(self.x + f)
-        if not all(map(math.isfinite, x)):
+        if not math.isfinite(sum(x)) and not all(map(math.isfinite, x)):   # the sum: one test
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
         if self.force_model:

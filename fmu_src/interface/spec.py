@@ -482,6 +482,14 @@ class Interface:
         size = len(self.base[key])
         return [self._slots[(key, i)] for i in range(size)]
 
+    def span(self, *keys):
+        """The value references of ``keys``' entries, one after another, as a slice of the value
+        block (``values[span]`` reads them in one call); ValueError if they are not consecutive."""
+        vrs = [vr for key in keys for vr in self.vrs(key)]
+        if not vrs or vrs != list(range(vrs[0], vrs[0] + len(vrs))):
+            raise ValueError(f"the value references of {', '.join(keys)} are not consecutive: {vrs}")
+        return slice(vrs[0], vrs[0] + len(vrs))
+
     def slot(self, target):
         """The value reference that sets ``target`` (``(key, i, j)``...), or None."""
         return self._slots.get(target)

@@ -17,6 +17,9 @@ from ..interface.parameters import build_controller, build_plant, num
 
 __all__ = ["Model", "ControllerModel", "PlantModel", "InvalidInput"]
 
+INF = math.inf
+isfinite = math.isfinite
+
 
 class InvalidInput(ValueError):
     """An input that initialization cannot take (a non-finite measurement noise)."""
@@ -28,6 +31,11 @@ class Model:
     def __init__(self, iface, values):
         self.iface, self.values = iface, values
         self.t_next = 0.0             # the start time (the binding's setup), or 0
+
+    def point_ok(self, t, h):
+        """Whether a step at ``t`` of ``h`` passes :meth:`check_point` (the per-step test, one
+        expression; :meth:`check_point` then says why not)."""
+        return abs(t) < INF and 0.0 < h < INF and abs(t - self.t_next) <= 1e-9 * (h + abs(t))
 
     def check_point(self, t, h):
         """Reject a step at a wrong communication point or with h <= 0."""
@@ -75,6 +83,8 @@ class ControllerModel(Model):
         super().__init__(iface, values)
         self._in = iface.vrs("r") + iface.vrs("y")       # w = [r; y]
         self._out = iface.vrs("u") + iface.vrs("xm") + iface.vrs("xi")
+        # the same value references as slices of the value block: one read, one write a step
+        self._w, self._o = iface.span("r", "y"), iface.span("u", "xm", "xi")
         self._calculated = [(vr, v.targets[0]) for vr, v in enumerate(iface.variables)
                             if v.causality == "calculatedParameter"]
 
@@ -108,30 +118,39 @@ class ControllerModel(Model):
         return {"law": law, "clock": clock}
 
     def _outputs(self, law=None):
-        values, law = self.values, law or self.law
-        for vr, value in zip(self._out, law.u + law.s):
-            values[vr] = value
+        law = law or self.law
+        self.values[self._o] = law.u + law.s
 
     def step(self, t, h):
-        self.check_point(t, h)
+        # The per-step path: one test of the point, one read of w, the finiteness of a list
+        # tested on its sum first (a sum that is not finite, from an overflow or from an entry,
+        # sends it to the test of each entry, which names the entry).
+        if not self.point_ok(t, h):
+            self.check_point(t, h)
         law = self.law
         if law is None:
             raise RuntimeError("a step before initialization ended")
-        w = self._inputs(self._in, self.iface.variables)
-        clock = (self.clock.j, self.clock.t_next)
-        samples = self.clock.due(t, h)
+        w = self.values[self._w]
+        if not isfinite(sum(w)):
+            w = self._inputs(self._in, self.iface.variables)
+        clock = self.clock
+        before = (clock.j, clock.t_next)
+        samples = clock.due(t, h)
         if samples:
             snap = law.snapshot()
             for _ in range(samples):
                 law.sample(w)
-            for vr, value in zip(self._out, law.u):
-                if not math.isfinite(value):
-                    # refused, and nothing of the step kept: the state is the one before it
-                    law.restore(snap)
-                    self.clock.j, self.clock.t_next = clock
-                    raise ValueError(f"the command {self.iface.variables[vr].name} is not "
-                                     f"finite ({num(value)}): the inputs are too large for this design")
-            self._outputs()
+            u = law.u
+            if not isfinite(sum(u)):
+                for vr, value in zip(self._out, u):
+                    if not isfinite(value):
+                        # refused, and nothing of the step kept: the state is the one before it
+                        law.restore(snap)
+                        clock.j, clock.t_next = before
+                        raise ValueError(f"the command {self.iface.variables[vr].name} is not "
+                                         f"finite ({num(value)}): the inputs are too large for "
+                                         "this design")
+            self.values[self._o] = u + law.s
         self.t_next = t + h
 
 
@@ -145,6 +164,9 @@ class PlantModel(Model):
         self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
         self._y, self._x = iface.vrs("y"), iface.vrs("x")
         self._at_stop = iface.slot(("at_stop",))
+        # the same value references as slices of the value block (one read or write each)
+        self._su, self._sd, self._sn = iface.span("u"), iface.span("d"), iface.span("n")
+        self._sy, self._sx = iface.span("y"), iface.span("x")
 
     def initialize(self, commit=True):
         plant = build_plant(self.iface, self.values)
@@ -184,24 +206,23 @@ class PlantModel(Model):
         plant.at_stop = internal["at_stop"]
         return {"plant": plant}
 
-    def _outputs(self, plant):
+    def _outputs(self, plant, noise=None):
         values = self.values
-        y = plant.measured([values[vr] for vr in self._n])
-        for vr_x, vr_y, xj, yj in zip(self._x, self._y, plant.x, y):
-            values[vr_x] = xj
-            values[vr_y] = yj
+        values[self._sy] = plant.measured(values[self._sn] if noise is None else noise)
+        values[self._sx] = plant.x
         values[self._at_stop] = 1.0 if plant.at_stop else 0.0
 
     def step(self, t, h):
-        self.check_point(t, h)
+        if not self.point_ok(t, h):               # as the controller's step: one test a step
+            self.check_point(t, h)
         if self.plant is None:
             raise RuntimeError("a step before initialization ended")
-        names = self.iface.variables
         values = self.values
-        u = [values[a] for a in self._u]
-        d = [values[b] for b in self._d]
+        u, d, noise = values[self._su], values[self._sd], values[self._sn]
         f = [a + b for a, b in zip(u, d)]
-        if not all(map(math.isfinite, f)) or not all(map(math.isfinite, (values[vr] for vr in self._n))):
+        names = self.iface.variables
+        if not isfinite(sum(f) + sum(noise)) and (not all(map(isfinite, f)) or
+                                                  not all(map(isfinite, noise))):
             for vrs in (self._u, self._d, self._n):
                 self._inputs(vrs, names)             # raises naming the inputs
             raise ValueError(f"the force u + d is not finite ({f})")
@@ -215,5 +236,5 @@ class PlantModel(Model):
             raise ValueError(f"force_model 1: the air gap of actuator {exc.index + 1} closed in "
                              f"the step (g/gap = {num(exc.ratio)}): the stage hit the magnet "
                              "(travel beyond the gap)") from None
-        self._outputs(self.plant)
+        self._outputs(self.plant, noise)
         self.t_next = t + h
