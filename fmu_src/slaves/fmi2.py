@@ -114,16 +114,18 @@ class TableSlave(Fmi2Slave):
     def announce_values(self):
         """Tell the binary shim where the values are: one log line it keeps to itself.
 
-        ``\x02shim-values <address> <count> <kinds>``, a kind letter per value
-        reference. The shim then serves fmi2GetReal of any Real, fmi2GetBoolean of a
-        Boolean output (``b``, stored as 0.0 or 1.0) and fmi2SetReal of inputs (and of
-        parameters before initialization ends) from this block, and hands everything
-        else to the slave as before.
+        ``\x02shim-values <address> <count> <slave> <kinds>``, a kind letter per value
+        reference, ``slave`` this object's address. The shim then serves fmi2GetReal of any
+        Real, fmi2GetBoolean of a Boolean output (``b``, stored as 0.0 or 1.0) and
+        fmi2SetReal of inputs (and of parameters before initialization ends) from this block,
+        calls :meth:`do_step` itself (pythonfmu holds this object while the instance lives),
+        and hands everything else to pythonfmu as before.
         """
         kinds = "".join(self._KINDS[v.causality] if v.type == "Real" else
                         "b" if v.type == "Boolean" and v.causality == "output" else "n"
                         for v in self.INTERFACE.variables)
-        self.log(f"\x02shim-values {ctypes.addressof(self.values)} {len(self.values)} {kinds}",
+        self.log(f"\x02shim-values {ctypes.addressof(self.values)} {len(self.values)} {id(self)} "
+                 f"{kinds}",
                  Fmi2Status.ok)
 
     # pythonfmu's get_real/set_real check the type of every variable and call a

@@ -53,7 +53,10 @@
  *     keeps): fmi2GetReal, fmi2GetBoolean of outputs and fmi2SetReal of inputs are then served from it
  *     with no call into Python. A host thread that is not Python's keeps one
  *     Python thread state (pin_thread) instead of one made and destroyed by
- *     pythonfmu in every call.
+ *     pythonfmu in every call. The announcement also gives the slave object's
+ *     address: fmi2DoStep then calls its do_step itself (one vectorcall, with
+ *     no format string to parse and no log buffer to scan), and goes through
+ *     pythonfmu only to deliver what a step that failed has logged.
  *
  * Build: gcc -shared -fPIC -O2 -I<fmpy>/c-code -I../native/fmi2 fmi2_shim.c -ldl -lpthread
  */
@@ -112,6 +115,57 @@ static struct {
     void *(*save_thread)(void);
     int (*is_initialized)(void);
 } py;
+
+/* The Python C API of the direct call of the slave's do_step (PyObject * as void *). */
+static struct {
+    int (*ensure)(void);
+    void (*release)(int);
+    void *(*from_double)(double);
+    void *(*vectorcall_method)(void *name, void *const *args, size_t nargsf, void *kwnames);
+    void *(*intern)(const char *);
+    void (*decref)(void *);
+    void (*fetch)(void **, void **, void **);
+    void (*normalize)(void **, void **, void **);
+    void *(*str)(void *);
+    const char *(*utf8)(void *);
+    void *(*getattr)(void *, const char *);
+    void (*set_interrupt)(void);
+    void *keyboard_interrupt;         /* PyExc_KeyboardInterrupt */
+    int (*matches)(void *, void *);   /* PyErr_GivenExceptionMatches */
+    void *true_;                      /* Py_True */
+    void *do_step;                    /* "do_step", interned */
+} call;
+
+#define VECTORCALL_ARGUMENTS_OFFSET ((size_t)1 << (8 * sizeof(size_t) - 1))
+
+/* Resolve the direct call's API once Python runs (in the caller's GIL); 0 if incomplete. */
+static int direct_call_ready(void)
+{
+    static int state;                 /* 0 not tried, 1 ready, -1 unavailable */
+    void **exc;
+    if (state) return state > 0;
+    state = -1;
+#define SYM(field, name) if (!(*(void **)&call.field = dlsym(RTLD_DEFAULT, name))) return 0
+    SYM(ensure, "PyGILState_Ensure"); SYM(release, "PyGILState_Release");
+    SYM(from_double, "PyFloat_FromDouble"); SYM(vectorcall_method, "PyObject_VectorcallMethod");
+    SYM(intern, "PyUnicode_InternFromString"); SYM(decref, "Py_DecRef");
+    SYM(fetch, "PyErr_Fetch"); SYM(normalize, "PyErr_NormalizeException");
+    SYM(str, "PyObject_Str"); SYM(utf8, "PyUnicode_AsUTF8"); SYM(set_interrupt, "PyErr_SetInterrupt");
+    SYM(matches, "PyErr_GivenExceptionMatches"); SYM(true_, "_Py_TrueStruct");
+    SYM(getattr, "PyObject_GetAttrString");
+#undef SYM
+    exc = (void **)dlsym(RTLD_DEFAULT, "PyExc_KeyboardInterrupt");
+    if (!exc) return 0;
+    call.keyboard_interrupt = *exc;
+    {
+        int g = call.ensure();
+        call.do_step = call.intern("do_step");
+        call.release(g);
+    }
+    if (!call.do_step) return 0;
+    state = 1;
+    return 1;
+}
 static __thread int thread_pinned;
 
 static void pin_thread(void)
@@ -253,20 +307,23 @@ typedef struct {
     size_t n_values;
     char *kinds;                      /* per value reference: i, p, o, c (Reals), b (a Boolean
                                          output, stored as 0.0 / 1.0) or n */
+    void *slave;                      /* the slave object (a borrowed PyObject *: pythonfmu holds
+                                         it while the instance lives), or NULL */
     char guid[64];                    /* this FMU's GUID: a serialized state is tied to it */
 } Shim;
 
 #define VALUES_ANNOUNCEMENT "\x02shim-values "
 
-/* The slave's announcement of its block of values: "\x02shim-values <address> <n> <kinds>". */
+/* The slave's announcement of its block of values and of itself:
+ * "\x02shim-values <address> <n> <slave> <kinds>" (slave: the object's address, id()). */
 static void take_values(Shim *s, const char *message)
 {
-    unsigned long long address = 0;
+    unsigned long long address = 0, slave = 0;
     size_t n = 0;
     int used = 0;
     const char *kinds;
-    if (sscanf(message + strlen(VALUES_ANNOUNCEMENT), "%llu %zu %n", &address, &n, &used) < 2 ||
-        !address || n == 0 || n > 1000000)
+    if (sscanf(message + strlen(VALUES_ANNOUNCEMENT), "%llu %zu %llu %n", &address, &n, &slave,
+               &used) < 3 || !address || n == 0 || n > 1000000)
         return;
     kinds = message + strlen(VALUES_ANNOUNCEMENT) + used;
     if (strlen(kinds) != n || strspn(kinds, "ipocbn") != n) return;
@@ -274,6 +331,7 @@ static void take_values(Shim *s, const char *message)
     s->kinds = strdup(kinds);
     s->values = s->kinds ? (double *)(uintptr_t)address : NULL;
     s->n_values = s->kinds ? n : 0;
+    s->slave = s->kinds && direct_call_ready() ? (void *)(uintptr_t)slave : NULL;
 }
 
 static void forget_values(Shim *s)
@@ -282,6 +340,7 @@ static void forget_values(Shim *s)
     s->kinds = NULL;
     s->values = NULL;
     s->n_values = 0;
+    s->slave = NULL;
 }
 
 /* pythonfmu's FMU state with the machine state it was taken in. */
@@ -879,11 +938,72 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
 
 /* ---- stepping and what pythonfmu does not provide ----------------------------------- */
 
+/* The slave's do_step(t, h), called directly: True is fmi2OK. False (the slave logged why)
+ * is what pythonfmu makes of it, fmi2Discard, with the messages delivered by a call through
+ * pythonfmu and the worst one's status. An exception (only one that is not an Exception, as
+ * KeyboardInterrupt: the slave catches the others) is fmi2Fatal, as in pythonfmu, but with its
+ * text; a KeyboardInterrupt is raised again in the host's Python (PyErr_SetInterrupt). */
+static fmi2Status direct_step(Shim *s, double t, double h)
+{
+    void *args[3], *result, *type = NULL, *value = NULL, *trace = NULL;
+    char text[600] = "";
+    int g = call.ensure(), interrupted = 0;
+    args[0] = s->slave;
+    args[1] = call.from_double(t);
+    args[2] = call.from_double(h);
+    result = args[1] && args[2] ? call.vectorcall_method(call.do_step, args, 3 |
+                                                         VECTORCALL_ARGUMENTS_OFFSET, NULL) : NULL;
+    if (args[1]) call.decref(args[1]);
+    if (args[2]) call.decref(args[2]);
+    if (result == call.true_) {
+        call.decref(result);
+        call.release(g);
+        return fmi2OK;
+    }
+    if (result) {
+        call.decref(result);
+        call.release(g);
+        flush_slave_log(s);
+        return settle(s, fmi2Discard);
+    }
+    call.fetch(&type, &value, &trace);
+    call.normalize(&type, &value, &trace);
+    if (type) {
+        void *name = call.getattr(type, "__name__");
+        void *str = value ? call.str(value) : NULL;
+        const char *a = name ? call.utf8(name) : NULL, *b = str ? call.utf8(str) : NULL;
+        snprintf(text, sizeof text, "%s: %s", a ? a : "exception", b ? b : "");
+        interrupted = call.matches(type, call.keyboard_interrupt);
+        if (name) call.decref(name);
+        if (str) call.decref(str);
+        call.decref(type);
+    }
+    if (value) call.decref(value);
+    if (trace) call.decref(trace);
+    {   /* a failure of the calls above leaves an exception of its own: not the host's */
+        void *t2 = NULL, *v2 = NULL, *tb2 = NULL;
+        call.fetch(&t2, &v2, &tb2);
+        if (t2) call.decref(t2);
+        if (v2) call.decref(v2);
+        if (tb2) call.decref(tb2);
+    }
+    if (interrupted) call.set_interrupt();
+    call.release(g);
+    s->machine = ST_FATAL;
+    snprintf(s->failure, sizeof s->failure, "%s: fmi2DoStep: the slave raised %s",
+             s->name ? s->name : "", text);
+    if (s->host.logger)
+        s->host.logger(s->host.componentEnvironment, s->name, fmi2Fatal, "logStatusFatal",
+                       "%s", s->failure);
+    return fmi2Fatal;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior)
 {
     fmi2Status status;
     BEGIN(fmi2DoStep);
-    status = settle(S(c), inner.fmi2DoStep(S(c)->c, t, h, noSetPrior));
+    status = S(c)->slave ? direct_step(S(c), t, h)
+                         : settle(S(c), inner.fmi2DoStep(S(c)->c, t, h, noSetPrior));
     if (status <= fmi2Warning) S(c)->t_next = t + h;
     return status;
 }
