@@ -561,14 +561,24 @@ class SampleClock:
 
         Raises ValueError if that is more than :data:`MAX_SAMPLES`.
         """
-        count = 0
         end = t + h - self.eps
-        if self.t_next < end and (end - self.t_next) / self.Ts > MAX_SAMPLES:
-            raise ValueError(f"a step of {h:g} s needs {math.ceil((end - self.t_next) / self.Ts):.0f} "
-                             f"samples at Ts = {self.Ts:g} s, more than the bound of {MAX_SAMPLES:g} "
+        t_next = self.t_next
+        if not t_next < end:
+            return 0
+        Ts = self.Ts
+        if (end - t_next) / Ts > MAX_SAMPLES:
+            raise ValueError(f"a step of {h:g} s needs {math.ceil((end - t_next) / Ts):.0f} "
+                             f"samples at Ts = {Ts:g} s, more than the bound of {MAX_SAMPLES:g} "
                              "per step: use shorter communication steps")
-        while self.t_next < end:
-            self.j += 1
-            self.t_next = self.t0 + self.j * self.Ts
+        t0, j, count = self.t0, self.j, 0
+        while t_next < end:
+            j += 1
+            t_next = t0 + j * Ts
             count += 1
+        self.j, self.t_next = j, t_next
         return count
+
+    def undo(self, count):
+        """Take back the latest :meth:`due` of ``count`` samples (a step that was refused)."""
+        self.j -= count
+        self.t_next = self.t0 + self.j * self.Ts

@@ -11,11 +11,15 @@ and an electromagnetic force law whose linearization is exactly ``(A, B)``.
 """
 
 import math
+from operator import add
+
 import numpy as np
 from scipy.linalg import expm
 
 from .errors import DesignError, DimensionError
 from .kernel import exceeds, matvec
+
+isfinite = math.isfinite
 
 __all__ = ["no_limit", "as_limit", "as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
            "em_force", "RK4_STEP", "contact"]
@@ -493,11 +497,11 @@ class PlantStepper:
             u = [min(max(v, -b), b) for v, b in zip(u, self._bias)]
             x, hit = self._rk4(u, [0.0] * self.r if d is None else list(d), h)
         else:
-            f = list(u) if d is None else [a + b for a, b in zip(u, d)]
+            f = list(u) if d is None else list(map(add, u, d))
             if h != self._h:
                 self._h, self._rows_h = h, self.rows(h)
             x = self._rows_h(self.x + f)
-        if not math.isfinite(sum(x)) and not all(map(math.isfinite, x)):   # the sum: one test
+        if not isfinite(sum(x)) and not all(map(isfinite, x)):   # the sum: one test
             j = next(i for i, v in enumerate(x) if not math.isfinite(v))
             raise NonFiniteState(j, x[j])
         if self.force_model:
@@ -512,7 +516,7 @@ class PlantStepper:
     def measured(self, noise):
         """``y``: the state ``delay`` steps ago plus ``noise``, rounded to the resolution."""
         x = self.history[0] if self.delay else self.x
-        y = [a + b for a, b in zip(x, noise)]
+        y = list(map(add, x, noise))
         if self.quantized:
             y = [q * math.floor(v / q + 0.5) if q > 0 else v for v, q in zip(y, self.res)]
         return y

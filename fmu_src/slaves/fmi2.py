@@ -118,8 +118,8 @@ class TableSlave(Fmi2Slave):
         reference, ``slave`` this object's address. The shim then serves fmi2GetReal of any
         Real, fmi2GetBoolean of a Boolean output (``b``, stored as 0.0 or 1.0) and
         fmi2SetReal of inputs (and of parameters before initialization ends) from this block,
-        calls :meth:`do_step` itself (pythonfmu holds this object while the instance lives),
-        and hands everything else to pythonfmu as before.
+        calls :meth:`do_step` itself (it keeps a reference to the bound method until the
+        instance is freed or reset), and hands everything else to pythonfmu as before.
         """
         kinds = "".join(self._KINDS[v.causality] if v.type == "Real" else
                         "b" if v.type == "Boolean" and v.causality == "output" else "n"

@@ -54,7 +54,8 @@
  *     with no call into Python. A host thread that is not Python's keeps one
  *     Python thread state (pin_thread) instead of one made and destroyed by
  *     pythonfmu in every call. The announcement also gives the slave object's
- *     address: fmi2DoStep then calls its do_step itself (one vectorcall, with
+ *     address: the shim keeps its bound do_step (until the instance is freed
+ *     or reset) and fmi2DoStep calls it itself (one vectorcall, with
  *     no format string to parse and no log buffer to scan), and goes through
  *     pythonfmu only to deliver what a step that failed has logged.
  *
@@ -121,8 +122,7 @@ static struct {
     int (*ensure)(void);
     void (*release)(int);
     void *(*from_double)(double);
-    void *(*vectorcall_method)(void *name, void *const *args, size_t nargsf, void *kwnames);
-    void *(*intern)(const char *);
+    void *(*vectorcall)(void *callable, void *const *args, size_t nargsf, void *kwnames);
     void (*decref)(void *);
     void (*fetch)(void **, void **, void **);
     void (*normalize)(void **, void **, void **);
@@ -133,7 +133,6 @@ static struct {
     void *keyboard_interrupt;         /* PyExc_KeyboardInterrupt */
     int (*matches)(void *, void *);   /* PyErr_GivenExceptionMatches */
     void *true_;                      /* Py_True */
-    void *do_step;                    /* "do_step", interned */
 } call;
 
 #define VECTORCALL_ARGUMENTS_OFFSET ((size_t)1 << (8 * sizeof(size_t) - 1))
@@ -147,8 +146,8 @@ static int direct_call_ready(void)
     state = -1;
 #define SYM(field, name) if (!(*(void **)&call.field = dlsym(RTLD_DEFAULT, name))) return 0
     SYM(ensure, "PyGILState_Ensure"); SYM(release, "PyGILState_Release");
-    SYM(from_double, "PyFloat_FromDouble"); SYM(vectorcall_method, "PyObject_VectorcallMethod");
-    SYM(intern, "PyUnicode_InternFromString"); SYM(decref, "Py_DecRef");
+    SYM(from_double, "PyFloat_FromDouble"); SYM(vectorcall, "PyObject_Vectorcall");
+    SYM(decref, "Py_DecRef");
     SYM(fetch, "PyErr_Fetch"); SYM(normalize, "PyErr_NormalizeException");
     SYM(str, "PyObject_Str"); SYM(utf8, "PyUnicode_AsUTF8"); SYM(set_interrupt, "PyErr_SetInterrupt");
     SYM(matches, "PyErr_GivenExceptionMatches"); SYM(true_, "_Py_TrueStruct");
@@ -157,15 +156,19 @@ static int direct_call_ready(void)
     exc = (void **)dlsym(RTLD_DEFAULT, "PyExc_KeyboardInterrupt");
     if (!exc) return 0;
     call.keyboard_interrupt = *exc;
-    {
-        int g = call.ensure();
-        call.do_step = call.intern("do_step");
-        call.release(g);
-    }
-    if (!call.do_step) return 0;
     state = 1;
     return 1;
 }
+/* Clear the exception a failed call of the API above left (in the GIL): not the host's. */
+static void drop_exception(void)
+{
+    void *type = NULL, *value = NULL, *trace = NULL;
+    call.fetch(&type, &value, &trace);
+    if (type) call.decref(type);
+    if (value) call.decref(value);
+    if (trace) call.decref(trace);
+}
+
 static __thread int thread_pinned;
 
 static void pin_thread(void)
@@ -307,12 +310,27 @@ typedef struct {
     size_t n_values;
     char *kinds;                      /* per value reference: i, p, o, c (Reals), b (a Boolean
                                          output, stored as 0.0 / 1.0) or n */
-    void *slave;                      /* the slave object (a borrowed PyObject *: pythonfmu holds
-                                         it while the instance lives), or NULL */
+    void *step;                       /* the slave's bound method do_step (a PyObject * of our
+                                         own), or NULL */
     char guid[64];                    /* this FMU's GUID: a serialized state is tied to it */
 } Shim;
 
 #define VALUES_ANNOUNCEMENT "\x02shim-values "
+
+/* Drop what take_values took (the caller may hold the GIL or not). */
+static void forget_values(Shim *s)
+{
+    if (s->step) {
+        int g = call.ensure();
+        call.decref(s->step);
+        call.release(g);
+        s->step = NULL;
+    }
+    free(s->kinds);
+    s->kinds = NULL;
+    s->values = NULL;
+    s->n_values = 0;
+}
 
 /* The slave's announcement of its block of values and of itself:
  * "\x02shim-values <address> <n> <slave> <kinds>" (slave: the object's address, id()). */
@@ -327,20 +345,16 @@ static void take_values(Shim *s, const char *message)
         return;
     kinds = message + strlen(VALUES_ANNOUNCEMENT) + used;
     if (strlen(kinds) != n || strspn(kinds, "ipocbn") != n) return;
-    free(s->kinds);
+    forget_values(s);
     s->kinds = strdup(kinds);
     s->values = s->kinds ? (double *)(uintptr_t)address : NULL;
     s->n_values = s->kinds ? n : 0;
-    s->slave = s->kinds && direct_call_ready() ? (void *)(uintptr_t)slave : NULL;
-}
-
-static void forget_values(Shim *s)
-{
-    free(s->kinds);
-    s->kinds = NULL;
-    s->values = NULL;
-    s->n_values = 0;
-    s->slave = NULL;
+    if (s->kinds && slave && direct_call_ready()) {    /* in the slave's __init__: Python runs */
+        int g = call.ensure();
+        s->step = call.getattr((void *)(uintptr_t)slave, "do_step");
+        if (!s->step) drop_exception();
+        call.release(g);
+    }
 }
 
 /* pythonfmu's FMU state with the machine state it was taken in. */
@@ -592,6 +606,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (s->c) flush_slave_log(s);
     free(resources);
     if (!s->c) {
+        forget_values(s);
         free(s->name);
         free(s);
         release_inner();
@@ -603,8 +618,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c)
 {
     if (!c) return;
+    forget_values(S(c));              /* first: the bound do_step holds the slave */
     inner.fmi2FreeInstance(S(c)->c);
-    forget_values(S(c));
     free(S(c)->name);
     free(c);
     release_inner();
@@ -948,11 +963,11 @@ static fmi2Status direct_step(Shim *s, double t, double h)
     void *args[3], *result, *type = NULL, *value = NULL, *trace = NULL;
     char text[600] = "";
     int g = call.ensure(), interrupted = 0;
-    args[0] = s->slave;
+    args[0] = NULL;                   /* the slot a bound method may use for self */
     args[1] = call.from_double(t);
     args[2] = call.from_double(h);
-    result = args[1] && args[2] ? call.vectorcall_method(call.do_step, args, 3 |
-                                                         VECTORCALL_ARGUMENTS_OFFSET, NULL) : NULL;
+    result = args[1] && args[2] ? call.vectorcall(s->step, args + 1, 2 |
+                                                  VECTORCALL_ARGUMENTS_OFFSET, NULL) : NULL;
     if (args[1]) call.decref(args[1]);
     if (args[2]) call.decref(args[2]);
     if (result == call.true_) {
@@ -980,13 +995,7 @@ static fmi2Status direct_step(Shim *s, double t, double h)
     }
     if (value) call.decref(value);
     if (trace) call.decref(trace);
-    {   /* a failure of the calls above leaves an exception of its own: not the host's */
-        void *t2 = NULL, *v2 = NULL, *tb2 = NULL;
-        call.fetch(&t2, &v2, &tb2);
-        if (t2) call.decref(t2);
-        if (v2) call.decref(v2);
-        if (tb2) call.decref(tb2);
-    }
+    drop_exception();                 /* one the calls above left */
     if (interrupted) call.set_interrupt();
     call.release(g);
     s->machine = ST_FATAL;
@@ -1002,7 +1011,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
 {
     fmi2Status status;
     BEGIN(fmi2DoStep);
-    status = S(c)->slave ? direct_step(S(c), t, h)
+    status = S(c)->step ? direct_step(S(c), t, h)
                          : settle(S(c), inner.fmi2DoStep(S(c)->c, t, h, noSetPrior));
     if (status <= fmi2Warning) S(c)->t_next = t + h;
     return status;

@@ -32,11 +32,6 @@ class Model:
         self.iface, self.values = iface, values
         self.t_next = 0.0             # the start time (the binding's setup), or 0
 
-    def point_ok(self, t, h):
-        """Whether a step at ``t`` of ``h`` passes :meth:`check_point` (the per-step test, one
-        expression; :meth:`check_point` then says why not)."""
-        return abs(t) < INF and 0.0 < h < INF and abs(t - self.t_next) <= 1e-9 * (h + abs(t))
-
     def check_point(self, t, h):
         """Reject a step at a wrong communication point or with h <= 0."""
         if not -math.inf < t < math.inf:
@@ -53,7 +48,16 @@ class Model:
         raise NotImplementedError
 
     def step(self, t, h):
-        """Advance over the communication step ``[t, t + h)``; raises with the reason."""
+        """Advance over the communication step ``[t, t + h)``; raises with the reason (and
+        keeps the state it had). The point is tested in one expression (:meth:`check_point`
+        says why it failed), then the model's own :meth:`_advance`."""
+        if not (abs(t) < INF and 0.0 < h < INF and abs(t - self.t_next) <= 1e-9 * (h + abs(t))):
+            self.check_point(t, h)
+        self._advance(t, h)
+        self.t_next = t + h
+
+    def _advance(self, t, h):
+        """The model's step over ``[t, t + h)`` at a valid point."""
         raise NotImplementedError
 
     def internal_state(self):
@@ -121,37 +125,32 @@ class ControllerModel(Model):
         law = law or self.law
         self.values[self._o] = law.u + law.s
 
-    def step(self, t, h):
-        # The per-step path: one test of the point, one read of w, the finiteness of a list
-        # tested on its sum first (a sum that is not finite, from an overflow or from an entry,
-        # sends it to the test of each entry, which names the entry).
-        if not self.point_ok(t, h):
-            self.check_point(t, h)
+    def _advance(self, t, h):
+        # The per-step path: one read of w, the finiteness of a list tested on its sum first
+        # (a sum that is not finite, from an overflow or from an entry, sends it to the test
+        # of each entry, which names the entry).
         law = self.law
         if law is None:
             raise RuntimeError("a step before initialization ended")
         w = self.values[self._w]
         if not isfinite(sum(w)):
             w = self._inputs(self._in, self.iface.variables)
-        clock = self.clock
-        before = (clock.j, clock.t_next)
-        samples = clock.due(t, h)
+        samples = self.clock.due(t, h)
         if samples:
             snap = law.snapshot()
-            for _ in range(samples):
-                law.sample(w)
-            u = law.u
+            u = law.sample(w)
+            for _ in range(samples - 1):
+                u = law.sample(w)
             if not isfinite(sum(u)):
                 for vr, value in zip(self._out, u):
                     if not isfinite(value):
                         # refused, and nothing of the step kept: the state is the one before it
                         law.restore(snap)
-                        clock.j, clock.t_next = before
+                        self.clock.undo(samples)
                         raise ValueError(f"the command {self.iface.variables[vr].name} is not "
                                          f"finite ({num(value)}): the inputs are too large for "
                                          "this design")
             self.values[self._o] = u + law.s
-        self.t_next = t + h
 
 
 class PlantModel(Model):
@@ -162,11 +161,12 @@ class PlantModel(Model):
         self.plant = None
         super().__init__(iface, values)
         self._u, self._d, self._n = iface.vrs("u"), iface.vrs("d"), iface.vrs("n")
-        self._y, self._x = iface.vrs("y"), iface.vrs("x")
+        self._x = iface.vrs("x")
         self._at_stop = iface.slot(("at_stop",))
-        # the same value references as slices of the value block (one read or write each)
-        self._su, self._sd, self._sn = iface.span("u"), iface.span("d"), iface.span("n")
-        self._sy, self._sx = iface.span("y"), iface.span("x")
+        # the inputs u, d, n and the outputs y, x as two slices of the value block (one read
+        # and one write a step), cut into u, d and n at r and 2 r
+        self._sin, self._sout = iface.span("u", "d", "n"), iface.span("y", "x")
+        self._r = len(self._u)
 
     def initialize(self, commit=True):
         plant = build_plant(self.iface, self.values)
@@ -208,33 +208,32 @@ class PlantModel(Model):
 
     def _outputs(self, plant, noise=None):
         values = self.values
-        values[self._sy] = plant.measured(values[self._sn] if noise is None else noise)
-        values[self._sx] = plant.x
+        if noise is None:
+            noise = values[self._sin][2 * self._r:]
+        values[self._sout] = plant.measured(noise) + plant.x
         values[self._at_stop] = 1.0 if plant.at_stop else 0.0
 
-    def step(self, t, h):
-        if not self.point_ok(t, h):               # as the controller's step: one test a step
-            self.check_point(t, h)
-        if self.plant is None:
+    def _advance(self, t, h):
+        plant = self.plant
+        if plant is None:
             raise RuntimeError("a step before initialization ended")
-        values = self.values
-        u, d, noise = values[self._su], values[self._sd], values[self._sn]
-        f = [a + b for a, b in zip(u, d)]
-        names = self.iface.variables
-        if not isfinite(sum(f) + sum(noise)) and (not all(map(isfinite, f)) or
-                                                  not all(map(isfinite, noise))):
+        inputs, r = self.values[self._sin], self._r
+        u, d, noise = inputs[:r], inputs[r:2 * r], inputs[2 * r:]
+        if not isfinite(sum(inputs)):                # an entry, or an overflow of the sum
             for vrs in (self._u, self._d, self._n):
-                self._inputs(vrs, names)             # raises naming the inputs
-            raise ValueError(f"the force u + d is not finite ({f})")
+                self._inputs(vrs, self.iface.variables)     # raises naming the inputs
+            f = [a + b for a, b in zip(u, d)]
+            if not all(map(isfinite, f)):
+                raise ValueError(f"the force u + d is not finite ({f})")
         try:
-            self.plant.step(u, h, d)
+            plant.step(u, h, d)
         except NonFiniteState as exc:
-            raise ValueError(f"the state {names[self._x[exc.index]].name} is not finite after the "
+            name = self.iface.variables[self._x[exc.index]].name
+            raise ValueError(f"the state {name} is not finite after the "
                              f"step ({num(exc.value)}): the step of {h:g} s is too long for this "
                              "plant, or its input too large") from None
         except GapClosed as exc:
             raise ValueError(f"force_model 1: the air gap of actuator {exc.index + 1} closed in "
                              f"the step (g/gap = {num(exc.ratio)}): the stage hit the magnet "
                              "(travel beyond the gap)") from None
-        self._outputs(self.plant, noise)
-        self.t_next = t + h
+        self._outputs(plant, noise)

@@ -145,8 +145,10 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python", pair=None):
     def baseline():
         return baseline_n(n)
 
-    fmu_runs = [_timed(cosim) for _ in range(repeat)]
-    base_runs = [_timed(baseline) for _ in range(repeat)]
+    fmu_runs, base_runs = [], []
+    for _ in range(repeat):            # side by side: a slow spell of the machine slows both
+        fmu_runs.append(_timed(cosim))
+        base_runs.append(_timed(baseline))
     cold_wall = fmu_runs[0][1]
     fmu_wall = min(w for _, w in fmu_runs)
     step_wall = min(r.step_wall_s for r, _ in fmu_runs)
@@ -309,8 +311,11 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
     if not flavours:
         fmu_paths(fmu_dir, "python")                 # raises MissingFmuError, naming the build
     gains, A, B = _scalar_design(fmu_paths(fmu_dir, flavours[0])["controller"])
-    base = _best(lambda: baseline_loop(gains, A, B, sc.amplitude, n), repeat)
-    rows = [("plain Python loop (baseline)", base / n, base, None)]
+    baseline = lambda: baseline_loop(gains, A, B, sc.amplitude, n)  # noqa: E731
+    # the baseline is timed before the rows and beside each harness run (one baseline run
+    # before each), its best taken: a slow spell of the machine then slows both alike
+    base_walls = [_best(baseline, repeat)]
+    rows = [None]
     harness = {}
     # the C host and libcosim import FMI 2.0 FMUs: an FMI 3.0 folder gets the harness's rows
     fmi2 = [f for f in flavours
@@ -320,6 +325,7 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
         simulate(run, fmu_dir)                                    # extracted, imported
         whole, step = [], []
         for _ in range(repeat):
+            base_walls.append(_timed(baseline)[1])
             result, wall = _timed(lambda: simulate(run, fmu_dir))
             whole.append(wall)
             step.append(result.step_wall_s)
@@ -355,6 +361,8 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
                 if best is None or t2 - t1 < best[0]:
                     best = (t2 - t1, t2 - t0)
             rows.append((f"{flavour} FMUs, libcosim (Jacobi)", best[0] / n, best[1], flavour))
+    base = min(base_walls)
+    rows[0] = ("plain Python loop (baseline)", base / n, base, None)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"benchmark: {duration:g} s of closed loop at {1 / H:g} Hz = {n} communication steps, "
           f"best of {repeat}; machine: {os.cpu_count()} cores, load average {load:.2f} at the end")
