@@ -24,5 +24,13 @@ def test_bench_prints_every_host_and_agrees_with_the_baseline(fmu_dir, capsys):
     try:
         import libcosimpy  # noqa: F401
     except ImportError:
-        return
-    assert rows["python FMUs, libcosim (Jacobi)"] > 0
+        pass
+    else:
+        assert rows["python FMUs, libcosim (Jacobi)"] > 0
+    from multiscale_fmu.harness.hosts import ecos
+
+    if ecos.missing() is None:
+        for label in ("python FMUs, Ecos API (parallel)", "native FMUs, Ecos API (parallel)",
+                      "python FMUs, Ecos CLI (parallel), 0.5 s",
+                      "native FMUs, Ecos CLI (--noParallel), 0.5 s"):
+            assert rows[label] > 0, label

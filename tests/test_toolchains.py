@@ -1,4 +1,5 @@
-"""The FMUs in importers we did not write: libcosim (libcosimpy), SSP archives, fmpy.ssp."""
+"""The FMUs in importers we did not write: libcosim (libcosimpy), Ecos (ecospy), SSP archives,
+fmpy.ssp."""
 
 import subprocess
 import sys
@@ -133,3 +134,19 @@ def test_every_host_returns_the_same_rows_for_the_same_scenario(fmu_dir, flavour
         run_in("c", Scenario(loads=[(0.05, 0.1)]), fmu_dir)
     with pytest.raises(ValueError, match="cannot take the scenario's order"):
         run_in("libcosim", Scenario(), fmu_dir)
+
+
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_ecos_steps_the_pair_as_the_harness_does_in_jacobi_order(fmu_dir, flavour):
+    """Ecos (its API: parallel stepping, both Python FMUs in two threads of one interpreter)
+    ends where the harness's Jacobi loop ends. Its step sizes may differ from h in the last
+    bits (t(n+1) - t(n)); the plant's step composed for such an h is exact to rounding, so 500
+    steps agree to ~500 eps of the position."""
+    from multiscale_fmu.harness.hosts import ecos
+
+    why = ecos.missing()
+    if why:
+        pytest.skip(why)
+    _, _, y = ecos.api_stepping(fmu_dir, flavour, 500, r=1e-3)
+    ours = simulate(Scenario(order="jacobi", duration=0.1, flavour=flavour), fmu_dir)
+    assert y == pytest.approx(ours["plant.y_pos"][500], rel=1e-12, abs=0.0)

@@ -42,6 +42,11 @@ _VARIABILITY = {v.name: v for v in Fmi2Variability}
 
 _HELD = []
 
+#: The shims' count of host threads in a slave's do_step, one for every Python FMU of the
+#: process (this module is imported once per process): a thread that finds it nonzero waits
+#: for the GIL spinning instead of asleep (``slaves/fmi2_shim.c``, enter_python).
+_IN_DO_STEP = ctypes.c_int(0)
+
 
 def hold_module_globals(namespace):
     """Keep one more reference to a slave script's globals; the script calls it at its top level.
@@ -114,8 +119,8 @@ class TableSlave(Fmi2Slave):
     def announce_values(self):
         """Tell the binary shim where the values are: one log line it keeps to itself.
 
-        ``\x02shim-values <address> <count> <slave> <kinds>``, a kind letter per value
-        reference, ``slave`` this object's address. The shim then serves fmi2GetReal of any
+        ``\x02shim-values <address> <count> <slave> <busy> <kinds>``, a kind letter per value
+        reference, ``slave`` this object's address, ``busy`` that of :data:`_IN_DO_STEP`. The shim then serves fmi2GetReal of any
         Real, fmi2GetBoolean of a Boolean output (``b``, stored as 0.0 or 1.0) and
         fmi2SetReal of inputs (and of parameters before initialization ends) from this block,
         calls :meth:`do_step` itself (it keeps a reference to the bound method until the
@@ -125,7 +130,7 @@ class TableSlave(Fmi2Slave):
                         "b" if v.type == "Boolean" and v.causality == "output" else "n"
                         for v in self.INTERFACE.variables)
         self.log(f"\x02shim-values {ctypes.addressof(self.values)} {len(self.values)} {id(self)} "
-                 f"{kinds}",
+                 f"{ctypes.addressof(_IN_DO_STEP)} {kinds}",
                  Fmi2Status.ok)
 
     # pythonfmu's get_real/set_real check the type of every variable and call a

@@ -64,6 +64,7 @@
 #define _GNU_SOURCE
 #include <ctype.h>
 #include <stdarg.h>
+#include <stdatomic.h>
 #include <stdint.h>
 #include <dlfcn.h>
 #include <pthread.h>
@@ -132,6 +133,7 @@ static struct {
     void (*set_interrupt)(void);
     void *keyboard_interrupt;         /* PyExc_KeyboardInterrupt */
     int (*matches)(void *, void *);   /* PyErr_GivenExceptionMatches */
+    int (*holds_gil)(void);           /* PyGILState_Check */
     void *true_;                      /* Py_True */
 } call;
 
@@ -151,7 +153,7 @@ static int direct_call_ready(void)
     SYM(fetch, "PyErr_Fetch"); SYM(normalize, "PyErr_NormalizeException");
     SYM(str, "PyObject_Str"); SYM(utf8, "PyUnicode_AsUTF8"); SYM(set_interrupt, "PyErr_SetInterrupt");
     SYM(matches, "PyErr_GivenExceptionMatches"); SYM(true_, "_Py_TrueStruct");
-    SYM(getattr, "PyObject_GetAttrString");
+    SYM(getattr, "PyObject_GetAttrString"); SYM(holds_gil, "PyGILState_Check");
 #undef SYM
     exc = (void **)dlsym(RTLD_DEFAULT, "PyExc_KeyboardInterrupt");
     if (!exc) return 0;
@@ -159,6 +161,43 @@ static int direct_call_ready(void)
     state = 1;
     return 1;
 }
+/* A host that steps two Python FMUs of one process in two threads at once (Ecos's parallel
+ * stepping) has them take turns at the GIL: the second thread sleeps on it until the first
+ * lets it go, and its wake-up costs more than the step. A thread of the shim's that does not
+ * hold the GIL therefore first waits, spinning, while another is in a slave's do_step (for
+ * up to SPIN_LIMIT pauses, ~0.1-1 ms: a longer step is waited for on the GIL itself), then
+ * takes the GIL, which that thread has released by then. The count of threads in a do_step
+ * is one int of the slaves' Python module (the announcement gives its address), shared by
+ * every Python FMU of the process, whichever copy of this shim it has. It only forecasts: the
+ * GIL is what excludes, and a thread that holds it (a Python host) never waits here. */
+#define SPIN_LIMIT 20000
+
+static void cpu_pause(void)
+{
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#elif defined(__aarch64__)
+    __asm__ __volatile__("yield");
+#endif
+}
+
+static int enter_python(atomic_int *busy)
+{
+    int g, k;
+    if (busy && !call.holds_gil())
+        for (k = 0; k < SPIN_LIMIT && atomic_load_explicit(busy, memory_order_acquire); ++k)
+            cpu_pause();
+    g = call.ensure();
+    if (busy) atomic_fetch_add_explicit(busy, 1, memory_order_relaxed);
+    return g;
+}
+
+static void leave_python(atomic_int *busy, int g)
+{
+    call.release(g);                  /* the GIL first: a thread that sees 0 finds it free */
+    if (busy) atomic_fetch_sub_explicit(busy, 1, memory_order_release);
+}
+
 /* Clear the exception a failed call of the API above left (in the GIL): not the host's. */
 static void drop_exception(void)
 {
@@ -312,6 +351,7 @@ typedef struct {
                                          output, stored as 0.0 / 1.0) or n */
     void *step;                       /* the slave's bound method do_step (a PyObject * of our
                                          own), or NULL */
+    atomic_int *busy;                 /* threads in a slave's do_step (the slaves' module's) */
     char guid[64];                    /* this FMU's GUID: a serialized state is tied to it */
 } Shim;
 
@@ -326,6 +366,7 @@ static void forget_values(Shim *s)
         call.release(g);
         s->step = NULL;
     }
+    s->busy = NULL;
     free(s->kinds);
     s->kinds = NULL;
     s->values = NULL;
@@ -333,15 +374,16 @@ static void forget_values(Shim *s)
 }
 
 /* The slave's announcement of its block of values and of itself:
- * "\x02shim-values <address> <n> <slave> <kinds>" (slave: the object's address, id()). */
+ * "\x02shim-values <address> <n> <slave> <busy> <kinds>" (slave: the object's address, id();
+ * busy: the address of the count of threads in a do_step). */
 static void take_values(Shim *s, const char *message)
 {
-    unsigned long long address = 0, slave = 0;
+    unsigned long long address = 0, slave = 0, busy = 0;
     size_t n = 0;
     int used = 0;
     const char *kinds;
-    if (sscanf(message + strlen(VALUES_ANNOUNCEMENT), "%llu %zu %llu %n", &address, &n, &slave,
-               &used) < 3 || !address || n == 0 || n > 1000000)
+    if (sscanf(message + strlen(VALUES_ANNOUNCEMENT), "%llu %zu %llu %llu %n", &address, &n,
+               &slave, &busy, &used) < 4 || !address || n == 0 || n > 1000000)
         return;
     kinds = message + strlen(VALUES_ANNOUNCEMENT) + used;
     if (strlen(kinds) != n || strspn(kinds, "ipocbn") != n) return;
@@ -353,6 +395,7 @@ static void take_values(Shim *s, const char *message)
         int g = call.ensure();
         s->step = call.getattr((void *)(uintptr_t)slave, "do_step");
         if (!s->step) drop_exception();
+        s->busy = (atomic_int *)(uintptr_t)busy;
         call.release(g);
     }
 }
@@ -962,7 +1005,7 @@ static fmi2Status direct_step(Shim *s, double t, double h)
 {
     void *args[3], *result, *type = NULL, *value = NULL, *trace = NULL;
     char text[600] = "";
-    int g = call.ensure(), interrupted = 0;
+    int g = enter_python(s->busy), interrupted = 0;
     args[0] = NULL;                   /* the slot a bound method may use for self */
     args[1] = call.from_double(t);
     args[2] = call.from_double(h);
@@ -972,12 +1015,12 @@ static fmi2Status direct_step(Shim *s, double t, double h)
     if (args[2]) call.decref(args[2]);
     if (result == call.true_) {
         call.decref(result);
-        call.release(g);
+        leave_python(s->busy, g);
         return fmi2OK;
     }
     if (result) {
         call.decref(result);
-        call.release(g);
+        leave_python(s->busy, g);
         flush_slave_log(s);
         return settle(s, fmi2Discard);
     }
@@ -997,7 +1040,7 @@ static fmi2Status direct_step(Shim *s, double t, double h)
     if (trace) call.decref(trace);
     drop_exception();                 /* one the calls above left */
     if (interrupted) call.set_interrupt();
-    call.release(g);
+    leave_python(s->busy, g);
     s->machine = ST_FATAL;
     snprintf(s->failure, sizeof s->failure, "%s: fmi2DoStep: the slave raised %s",
              s->name ? s->name : "", text);

@@ -18,6 +18,7 @@ import resource
 import shutil
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
@@ -287,6 +288,35 @@ def _fmi3_rows(fmu_dir, flavour, duration, repeat, n):
     return rows
 
 
+def _ecos_rows(fmu_dir, flavours, duration, repeat, n, amplitude, notes):
+    """Ecos's rows: its API (parallel stepping, in this process) and its CLI on the pair's SSP
+    archive, parallel and --noParallel, over 10 times the duration (its progress report has ms
+    steps); none, with a note saying why, where Ecos is missing."""
+    from ..hosts import ecos
+
+    why = ecos.missing()
+    if why:
+        notes.append(f"no Ecos rows: {why}")
+        return []
+    rows = []
+    for flavour in flavours:
+        best = min((ecos.api_stepping(fmu_dir, flavour, n, r=amplitude)[:2] for _ in range(repeat)))
+        rows.append((f"{flavour} FMUs, Ecos API (parallel)", best[0] / n, best[1], flavour))
+    for flavour in flavours:
+        ssp = Path(fmu_dir) / f"MultiscaleLoop{'Native' if flavour == 'native' else ''}.ssp"
+        if not ssp.is_file():
+            notes.append(f"no Ecos CLI row of the {flavour} FMUs: no {ssp.name} (build writes it)")
+            continue
+        for parallel in (True, False):
+            best = min(ecos.cli_stepping(ssp, 10 * duration, parallel=parallel) for _ in range(repeat))
+            what = "parallel" if parallel else "--noParallel"
+            rows.append((f"{flavour} FMUs, Ecos CLI ({what}), {10 * duration:g} s", best[0],
+                         best[1] / 10, flavour))
+    notes.append("Ecos: Jacobi, the two models of a step in two threads unless --noParallel; its "
+                 "CLI's us/step from its own progress report, its whole run per 1/10 of the run")
+    return rows
+
+
 def _present(fmu_dir, flavour):
     try:
         fmu_paths(fmu_dir, flavour)
@@ -361,6 +391,8 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
                 if best is None or t2 - t1 < best[0]:
                     best = (t2 - t1, t2 - t0)
             rows.append((f"{flavour} FMUs, libcosim (Jacobi)", best[0] / n, best[1], flavour))
+    notes = []
+    rows += _ecos_rows(fmu_dir, fmi2, duration, repeat, n, sc.amplitude, notes)
     base = min(base_walls)
     rows[0] = ("plain Python loop (baseline)", base / n, base, None)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -381,4 +413,6 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
     print("  (us/step: the stepping loop only; whole run: load or instantiate, initialize, step, "
           "free; C host: the whole process; x harness: us/step over the same flavour's in the "
           "fmpy harness)")
+    for note in notes:
+        print(f"  ({note})")
     return [dict(label=label, step_us=per_step * 1e6, whole_s=whole) for label, per_step, whole, _ in rows]
