@@ -360,12 +360,12 @@ typedef struct {
 /* Drop what take_values took (the caller may hold the GIL or not). */
 static void forget_values(Shim *s)
 {
-    if (s->step) {
+    if (s->step && py.is_initialized && py.is_initialized()) {   /* else Python is gone */
         int g = call.ensure();
         call.decref(s->step);
         call.release(g);
-        s->step = NULL;
     }
+    s->step = NULL;
     s->busy = NULL;
     free(s->kinds);
     s->kinds = NULL;
