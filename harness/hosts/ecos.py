@@ -75,7 +75,7 @@ def _program():
     if os.access(program, os.X_OK):
         return program
     copy = Path(tempfile.gettempdir()) / f"multiscale-fmu-ecos-{os.getuid()}" / "ecos"
-    if not copy.exists():
+    if not copy.exists() or copy.stat().st_size != program.stat().st_size:   # (another ecospy)
         copy.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(program, copy)
         copy.chmod(0o755)

@@ -300,7 +300,7 @@ def _ecos_rows(fmu_dir, flavours, duration, repeat, n, amplitude, notes):
         return []
     rows = []
     for flavour in flavours:
-        best = min((ecos.api_stepping(fmu_dir, flavour, n, r=amplitude)[:2] for _ in range(repeat)))
+        best = min(ecos.api_stepping(fmu_dir, flavour, n, r=amplitude)[:2] for _ in range(repeat))
         rows.append((f"{flavour} FMUs, Ecos API (parallel)", best[0] / n, best[1], flavour))
     for flavour in flavours:
         ssp = Path(fmu_dir) / f"MultiscaleLoop{'Native' if flavour == 'native' else ''}.ssp"
