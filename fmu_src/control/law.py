@@ -48,7 +48,7 @@ whose matrices are written out from the equations above in
 """
 
 import math
-from operator import attrgetter, mul
+from operator import attrgetter, mul, sub
 
 import numpy as np
 
@@ -277,8 +277,8 @@ class SampledLaw:
         """
         n, lim, du = self.n, self.u_max, self.du_step
         um = self._model_u(z)              # z carries r_m (mode 1, or the model's own z)
-        um_lim = [_clip(v, m, prev, step) for v, m, prev, step in zip(um, lim, self.u_m, du)]
-        dm = [a - b for a, b in zip(um_lim, um)]
+        um_lim = list(map(_clip, um, lim, self.u_m, du))
+        dm = list(map(sub, um_lim, um))
         if any(dm):
             for j, row in enumerate(self._bd):
                 acc = s_next[j]
@@ -286,7 +286,7 @@ class SampledLaw:
                     acc += b * d
                 s_next[j] = acc
         self.u_m = um_lim
-        sat = [_clip(v, m, prev, step) for v, m, prev, step in zip(u, lim, self.u, du)]
+        sat = list(map(_clip, u, lim, self.u, du))
         if self.anti_windup and sat != u:
             dxi = [a - b for a, b in zip(s_next[n:], self.s[n:])]
             for v, v_sat, row in zip(u, sat, ki):
