@@ -37,7 +37,7 @@ IDS = {"controller": "MultiscaleControllerNative", "plant": "MaglevPlantNative"}
 SCENARIO = Scenario(flavour="native", amplitude=1e-3, duration=0.3, loads=[(0.15, 0.5)],
                     noise_pos=2e-8, noise_vel=1e-5, seed=11)
 
-pytestmark = [pytest.mark.fmu,
+pytestmark = [pytest.mark.fmu, pytest.mark.toolchain,
               pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")]
 
 

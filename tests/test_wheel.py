@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-pytestmark = [pytest.mark.fmu, pytest.mark.skipif(
+pytestmark = [pytest.mark.fmu, pytest.mark.toolchain, pytest.mark.skipif(
     os.environ.get("MULTISCALE_FMU_AT_LOWER_BOUNDS") == "1",
     reason="the wheel's venv installs the newest dependencies, not the lower bounds: CI's first "
            "run covers it")]

@@ -27,7 +27,7 @@ HERE = Path(__file__).resolve().parent
 HEADERS = Path(fmpy.__file__).parent / "c-code"
 IDS = ("MultiscaleControllerNative", "MaglevPlantNative")
 
-pytestmark = [pytest.mark.fmu,
+pytestmark = [pytest.mark.fmu, pytest.mark.toolchain,
               pytest.mark.skipif(shutil.which(MINGW) is None or not os.path.exists(WINE64),
                                  reason="needs gcc-mingw-w64-x86-64 and wine64 (apt-get install "
                                         "gcc-mingw-w64-x86-64 wine64)")]
