@@ -19,10 +19,10 @@ from scipy.linalg import expm
 from .errors import DesignError, DimensionError
 from .kernel import exceeds, matvec
 
-isfinite = math.isfinite
-
 __all__ = ["no_limit", "as_limit", "as_matrix", "check_plant", "zoh", "PlantStepper", "NonFiniteState", "GapClosed",
            "em_force", "RK4_STEP", "contact"]
+
+isfinite = math.isfinite
 
 #: force_model 1 is integrated by classical RK4 in ``m = ceil(h rho(A) / RK4_STEP)`` equal
 #: substeps of a communication step h (rho: spectral radius of A).
@@ -502,7 +502,7 @@ class PlantStepper:
                 self._h, self._rows_h = h, self.rows(h)
             x = self._rows_h(self.x + f)
         if not isfinite(sum(x)) and not all(map(isfinite, x)):   # the sum: one test
-            j = next(i for i, v in enumerate(x) if not math.isfinite(v))
+            j = next(i for i, v in enumerate(x) if not isfinite(v))
             raise NonFiniteState(j, x[j])
         if self.force_model:
             at_stop = hit                   # the stops acted inside the step, substep by substep

@@ -118,9 +118,9 @@ static struct {
     int (*is_initialized)(void);
 } py;
 
-/* The Python C API of the direct call of the slave's do_step (PyObject * as void *). */
+/* The rest of the Python C API of the direct call of the slave's do_step (PyObject * as
+ * void *; PyGILState_Ensure is py.ensure). */
 static struct {
-    int (*ensure)(void);
     void (*release)(int);
     void *(*from_double)(double);
     void *(*vectorcall)(void *callable, void *const *args, size_t nargsf, void *kwnames);
@@ -146,8 +146,9 @@ static int direct_call_ready(void)
     void **exc;
     if (state) return state > 0;
     state = -1;
+    if (!py.ensure) return 0;
 #define SYM(field, name) if (!(*(void **)&call.field = dlsym(RTLD_DEFAULT, name))) return 0
-    SYM(ensure, "PyGILState_Ensure"); SYM(release, "PyGILState_Release");
+    SYM(release, "PyGILState_Release");
     SYM(from_double, "PyFloat_FromDouble"); SYM(vectorcall, "PyObject_Vectorcall");
     SYM(decref, "Py_DecRef");
     SYM(fetch, "PyErr_Fetch"); SYM(normalize, "PyErr_NormalizeException");
@@ -187,7 +188,7 @@ static int enter_python(atomic_int *busy)
     if (busy && !call.holds_gil())
         for (k = 0; k < SPIN_LIMIT && atomic_load_explicit(busy, memory_order_acquire); ++k)
             cpu_pause();
-    g = call.ensure();
+    g = py.ensure();
     if (busy) atomic_fetch_add_explicit(busy, 1, memory_order_relaxed);
     return g;
 }
@@ -361,7 +362,7 @@ typedef struct {
 static void forget_values(Shim *s)
 {
     if (s->step && py.is_initialized && py.is_initialized()) {   /* else Python is gone */
-        int g = call.ensure();
+        int g = py.ensure();
         call.decref(s->step);
         call.release(g);
     }
@@ -392,7 +393,7 @@ static void take_values(Shim *s, const char *message)
     s->values = s->kinds ? (double *)(uintptr_t)address : NULL;
     s->n_values = s->kinds ? n : 0;
     if (s->kinds && slave && direct_call_ready()) {    /* in the slave's __init__: Python runs */
-        int g = call.ensure();
+        int g = py.ensure();
         s->step = call.getattr((void *)(uintptr_t)slave, "do_step");
         if (!s->step) drop_exception();
         s->busy = (atomic_int *)(uintptr_t)busy;

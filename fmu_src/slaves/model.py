@@ -150,7 +150,7 @@ class ControllerModel(Model):
                         raise ValueError(f"the command {self.iface.variables[vr].name} is not "
                                          f"finite ({num(value)}): the inputs are too large for "
                                          "this design")
-            self.values[self._o] = u + law.s
+            self._outputs(law)
 
 
 class PlantModel(Model):

@@ -17,12 +17,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..runtime.fmu import model_description
+from ..runtime.loop import loop_signals
 from ..runtime.scenario import H, MODES, fmu_paths
 
 __all__ = ["missing", "api_stepping", "cli_stepping"]
-
-CONNECTIONS = (("controller::u", "plant::u"), ("plant::y_pos", "controller::y_pos"),
-               ("plant::y_vel", "controller::y_vel"))
 
 
 def missing():
@@ -48,8 +47,9 @@ def api_stepping(fmu_dir, flavour, n, h=H, r=1e-3, mode="multiscale", q_int=1e12
     structure = EcosSimulationStructure()
     for name in ("controller", "plant"):
         structure.add_model(name, str(paths[name]))          # raises if it fails
-    for a, b in CONNECTIONS:
-        structure.make_real_connection(a, b)
+    loop = loop_signals(model_description(paths["controller"]), model_description(paths["plant"]))
+    for c in loop.connections:
+        structure.make_real_connection(f"{c.src}::{c.src_var}", f"{c.dst}::{c.dst_var}")
     structure.add_parameter_set("experiment", {"controller::r": float(r), "controller::mode":
                                                MODES[mode], "controller::q_int": float(q_int)})
     sim = EcosSimulation(structure=structure, step_size=h)

@@ -25,7 +25,7 @@ from scipy.linalg import expm
 
 from ..runtime.fmu import Fmu
 from ..runtime.fmu import model_description
-from ..runtime.scenario import H, Scenario, fmu_paths, simulate
+from ..runtime.scenario import FLAVOURS, H, Scenario, fmu_paths, simulate
 
 __all__ = ["bench", "baseline_loop"]
 
@@ -303,7 +303,7 @@ def _ecos_rows(fmu_dir, flavours, duration, repeat, n, amplitude, notes):
         best = min(ecos.api_stepping(fmu_dir, flavour, n, r=amplitude)[:2] for _ in range(repeat))
         rows.append((f"{flavour} FMUs, Ecos API (parallel)", best[0] / n, best[1], flavour))
     for flavour in flavours:
-        ssp = Path(fmu_dir) / f"MultiscaleLoop{'Native' if flavour == 'native' else ''}.ssp"
+        ssp = Path(fmu_dir) / f"MultiscaleLoop{FLAVOURS[flavour]}.ssp"
         if not ssp.is_file():
             notes.append(f"no Ecos CLI row of the {flavour} FMUs: no {ssp.name} (build writes it)")
             continue
@@ -345,7 +345,7 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
     # the baseline is timed before the rows and beside each harness run (one baseline run
     # before each), its best taken: a slow spell of the machine then slows both alike
     base_walls = [_best(baseline, repeat)]
-    rows = [None]
+    rows = []
     harness = {}
     # the C host and libcosim import FMI 2.0 FMUs: an FMI 3.0 folder gets the harness's rows
     fmi2 = [f for f in flavours
@@ -394,7 +394,7 @@ def bench_hosts(fmu_dir, duration=1.0, repeat=3):
     notes = []
     rows += _ecos_rows(fmu_dir, fmi2, duration, repeat, n, sc.amplitude, notes)
     base = min(base_walls)
-    rows[0] = ("plain Python loop (baseline)", base / n, base, None)
+    rows.insert(0, ("plain Python loop (baseline)", base / n, base, None))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"benchmark: {duration:g} s of closed loop at {1 / H:g} Hz = {n} communication steps, "
           f"best of {repeat}; machine: {os.cpu_count()} cores, load average {load:.2f} at the end")
