@@ -11,7 +11,6 @@ addresses, so the master can read and write its record arrays in place, and
 
 import ctypes
 import itertools
-import os
 
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
@@ -20,6 +19,7 @@ from fmpy import calloc, free
 from fmpy.logging import addLoggerProxy
 
 from .errors import FmuError
+from .instance import Instance
 
 __all__ = ["Fmu2"]
 
@@ -51,7 +51,7 @@ def _dispatch(env, instance, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
 
 
-class Fmu2:
+class Fmu2(Instance):
     """An instantiated FMI 2.0 co-simulation FMU (see :func:`.fmu.Fmu`).
 
     ``CALLS`` names the per-step calls of :meth:`raw_calls` and :meth:`raw_addresses` in
@@ -71,7 +71,7 @@ class Fmu2:
         self.name = instance_name
         self.unzipdir, self.md = extracted
         self.variables = {v.name: v for v in self.md.modelVariables}
-        self.messages = []
+        self.configure(parameters)
         idle = _IDLE.setdefault(self.unzipdir, [])
         if idle:                          # fmpy's loading of the functions costs ~5 ms per object
             self._slave = idle.pop()
@@ -89,12 +89,7 @@ class Fmu2:
         self._callbacks.componentEnvironment = self._key
         _INSTANCES[self._key] = self
         addLoggerProxy(ctypes.byref(self._callbacks))   # formats the variadic message in C
-        self.parameters = dict(parameters or {})
         self.logging = bool(logging)
-        unknown = set(self.parameters) - set(self.variables)
-        if unknown:
-            raise KeyError(f"{instance_name}: no variable(s) {', '.join(sorted(unknown))} "
-                           f"in {os.path.basename(self.path)}")
         self._instantiated = False
         self._initialized = False
         dll = self._slave.dll
@@ -104,22 +99,7 @@ class Fmu2:
         self._do_step = _STEP(("fmi2DoStep", dll))
         self.component = None
 
-    # -- logging and errors --------------------------------------------------
-
-    def _log(self, status, category, message):
-        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
-
-    def last_reason(self):
-        """The latest message with status warning or worse, or ''."""
-        for status, _, text in reversed(self.messages):
-            if status >= 1:
-                return text
-        return ""
-
-    def check(self, function, status):
-        """Raise :class:`FmuError` for a status worse than fmi2Warning (with the FMU's reason)."""
-        if status > 1:
-            raise FmuError(self.name, function, status, self.last_reason())
+    # -- errors --------------------------------------------------------------
 
     def _call(self, function, *args):
         try:
@@ -130,19 +110,15 @@ class Fmu2:
 
     # -- lifecycle -----------------------------------------------------------
 
-    def vr(self, name):
-        """Value reference of a variable, by name."""
-        try:
-            return self.variables[name].valueReference
-        except KeyError:
-            raise KeyError(f"{self.name}: no variable {name!r}") from None
-
     def initialize(self, start_time, start_values=None):
-        """Instantiate, set start values, enter and exit initialization mode.
+        """Instantiate (unless instantiated: a reset instance), set start values, enter and
+        exit initialization mode.
 
         Raises :class:`FmuError` with the FMU's reason if a call fails (for
         example an invalid parameter refused when initialization ends).
         """
+        if self._instantiated:
+            return self.reinitialize(start_time, start_values)
         try:
             self._slave.instantiate(callbacks=self._callbacks, loggingOn=self.logging)
         except Exception:
@@ -219,21 +195,27 @@ class Fmu2:
     def parameter_values(self):
         """``{name: value}`` of every parameter (and calculated parameter), read from the
         instance: after initialization, the values the run really has."""
+        if not hasattr(self, "_parameter_reads"):       # once per instance: its names by type
+            params = [v for v in self.md.modelVariables
+                      if v.causality in ("parameter", "calculatedParameter")]
+            self._parameter_reads = [
+                (function, cast, [v.name for v in params if v.type in kinds],
+                 [v.valueReference for v in params if v.type in kinds])
+                for function, cast, kinds in (("Real", float, ("Real",)),
+                                              ("Integer", int, ("Integer", "Enumeration")),
+                                              ("Boolean", bool, ("Boolean",)))]
+            self._parameter_order = [v.name for v in params if v.type in
+                                     ("Real", "Integer", "Enumeration", "Boolean")]
         out = {}
-        for kind, read, cast in (("Real", self._slave.getReal, float),
-                                 ("Integer", self._slave.getInteger, int),
-                                 ("Enumeration", self._slave.getInteger, int),
-                                 ("Boolean", self._slave.getBoolean, bool)):
-            names = [v.name for v in self.md.modelVariables if v.type == kind
-                     and v.causality in ("parameter", "calculatedParameter")]
+        for function, cast, names, vrs in self._parameter_reads:
             if names:
                 try:
-                    values = read([self.variables[n].valueReference for n in names])
+                    values = getattr(self._slave, f"get{function}")(vrs)
                 except FMICallException as exc:
-                    raise FmuError(self.name, f"fmi2Get{'Integer' if kind == 'Enumeration' else kind}",
-                                   exc.status, self.last_reason()) from None
+                    raise FmuError(self.name, f"fmi2Get{function}", exc.status,
+                                   self.last_reason()) from None
                 out.update({n: cast(v) for n, v in zip(names, values)})
-        return {v.name: out[v.name] for v in self.md.modelVariables if v.name in out}
+        return {name: out[name] for name in self._parameter_order}
 
     def close(self):
         """Terminate (if initialized) and free the instance.

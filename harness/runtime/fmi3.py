@@ -20,6 +20,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3ScheduledExecution, FMU3Slave
 
 from .errors import FmuError
+from .instance import Instance
 
 __all__ = ["Fmu3", "FMI3_TYPES", "fmi3_types", "DRIVES", "log_categories"]
 
@@ -70,7 +71,7 @@ _STEP = ctypes.PYFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes
 
 
 
-class Fmu3:
+class Fmu3(Instance):
     """An instantiated FMI 3.0 co-simulation FMU (see :func:`.fmu.Fmu`): the methods of
     :class:`~.fmi2.Fmu2`, FMI 3.0's calls behind them."""
 
@@ -88,7 +89,7 @@ class Fmu3:
         self.unzipdir, self.md = extracted
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.types = fmi3_types(self.md)
-        self.messages = []
+        self.configure(parameters)
         if drive not in DRIVES:
             raise ValueError(f"drive must be one of {', '.join(DRIVES)}, got {drive!r}")
         self.drive = drive
@@ -114,12 +115,7 @@ class Fmu3:
             self._slave = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                     modelIdentifier=self.md.coSimulation.modelIdentifier,
                                     instanceName=instance_name)
-        self.parameters = dict(parameters or {})
         self.logging = bool(logging)
-        unknown = set(self.parameters) - set(self.variables)
-        if unknown:
-            raise KeyError(f"{instance_name}: no variable(s) {', '.join(sorted(unknown))} "
-                           f"in {os.path.basename(self.path)}")
         self._instantiated = self._initialized = False
         dll = self._slave.dll
         self._set_float64 = _SET(("fmi3SetFloat64", dll))
@@ -142,22 +138,7 @@ class Fmu3:
         self._bools = (ctypes.c_bool * 1)()
         self.component = None
 
-    # -- logging and errors --------------------------------------------------
-
-    def _log(self, status, category, message):
-        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
-
-    def last_reason(self):
-        """The latest message with status warning or worse, or ''."""
-        for status, _, text in reversed(self.messages):
-            if status >= 1:
-                return text
-        return ""
-
-    def check(self, function, status):
-        """Raise :class:`FmuError` for a status worse than fmi3Warning (with the FMU's reason)."""
-        if status > 1:
-            raise FmuError(self.name, function, status, self.last_reason())
+    # -- errors --------------------------------------------------------------
 
     def _call(self, function, *args):
         try:
@@ -168,18 +149,23 @@ class Fmu3:
 
     # -- lifecycle -----------------------------------------------------------
 
-    def vr(self, name):
-        try:
-            return self.variables[name].valueReference
-        except KeyError:
-            raise KeyError(f"{self.name}: no variable {name!r}") from None
-
     def initialize(self, start_time, start_values=None):
-        """Instantiate (co-simulation, no event mode), set start values, enter and exit
-        initialization mode, enter step mode."""
+        """Instantiate (co-simulation, no event mode; unless instantiated: a reset instance),
+        set start values, enter and exit initialization mode, enter step mode."""
+        if not self._instantiated:
+            self._instantiate()
         # FMI 3.0 calls no logger while loggingOn is false, so a refusal would come without
         # its reason: logging is on, and, unless asked for all, only the warning and error
-        # categories of the FMU (the status categories of FMI 3.0's conventions)
+        # categories of the FMU (the status categories of FMI 3.0's conventions),
+        # set again after a reset (which returns the instance to its state as instantiated)
+        declared = log_categories(self.md, self.unzipdir)
+        quiet = [c for c in ("logStatusWarning", "logStatusDiscard", "logStatusError",
+                             "logStatusFatal") if c in declared]
+        if not self.logging and quiet:
+            self._call("setDebugLogging", True, quiet)
+        self.reinitialize(start_time, start_values)
+
+    def _instantiate(self):
         function = ("fmi3InstantiateScheduledExecution" if self.drive == "scheduled" else
                     "fmi3InstantiateCoSimulation")
         try:
@@ -192,12 +178,6 @@ class Fmu3:
             raise FmuError(self.name, function, 4, self.last_reason()) from None
         self.component = self._slave.component
         self._instantiated = True
-        declared = log_categories(self.md, self.unzipdir)
-        quiet = [c for c in ("logStatusWarning", "logStatusDiscard", "logStatusError",
-                             "logStatusFatal") if c in declared]
-        if not self.logging and quiet:
-            self._call("setDebugLogging", True, quiet)
-        self.reinitialize(start_time, start_values)
 
     def _logger(self):
         # fmpy passes no instanceEnvironment of ours: the callback is a closure of the instance

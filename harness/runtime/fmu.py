@@ -28,15 +28,26 @@ from fmpy import extract, read_model_description
 
 from .errors import STATUS, FmuError
 
-__all__ = ["Fmu", "FmuError", "model_description", "STATUS"]
+__all__ = ["Fmu", "FmuError", "model_description", "file_key", "STATUS"]
 
 _EXTRACTED = {}
 
 
+_REAL = {}
+
+
+def file_key(path):
+    """The FMU file as a version: ``(real path, mtime, size)`` (a rebuilt FMU is another)."""
+    st = os.stat(path)
+    real = _REAL.get(path)
+    if real is None:
+        real = _REAL[path] = os.path.realpath(path)
+    return real, st.st_mtime_ns, st.st_size
+
+
 def _extracted(path):
     """``(folder, model description)`` of the FMU at ``path``, once per process and file version."""
-    st = os.stat(path)
-    key = (os.path.realpath(path), st.st_mtime_ns, st.st_size)
+    key = file_key(path)
     entry = _EXTRACTED.get(key)
     if entry is None:
         md = read_model_description(path)

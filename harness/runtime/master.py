@@ -24,6 +24,7 @@ outputs read at ``t_k`` (after step k-1, or after initialization for k = 0);
 """
 
 import ctypes
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -135,11 +136,8 @@ class Algorithm:
             for inst in (c.src, c.dst):
                 if inst not in by_name:
                     raise KeyError(f"connection {c}: no instance {inst!r}")
-        for (inst, var), values in sources.items():
-            if inst not in by_name:
-                raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
-            if not isinstance(values, Source) and len(values) < n_steps:
-                raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {n_steps} steps")
+        self.n_steps = n_steps
+        self._check(sources, by_name)
         rows = n_steps + 1 if rows is None else max(2, int(rows))
         self.fmus, self.h, self.t0, self.order, self.rows = list(fmus), h, t0, order, rows
         self.ports = {}
@@ -153,11 +151,39 @@ class Algorithm:
             dst.links.append((dst.inputs.index(c.dst_var), src, src.outputs.index(c.src_var), same_step))
         # each source is copied (or drawn, a Source) chunk by chunk into its buffer
         self.chunk = max(1, min(rows - 1, n_steps))
+        self.source_keys = list(sources)
         self.sources = [(self.ports[inst].inputs.index(var), self.ports[inst],
                          values if isinstance(values, Source) else np.asarray(values, dtype=float),
                          np.zeros(self.chunk))
                         for (inst, var), values in sources.items()]
         self.sequence = [self.ports[f.name] for f in fmus]
+        self._c_ports = None
+
+    def _check(self, sources, by_name):
+        for (inst, var), values in sources.items():
+            if inst not in by_name:
+                raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
+            if not isinstance(values, Source) and len(values) < self.n_steps:
+                raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {self.n_steps} steps")
+
+    def rebind(self, sources):
+        """The next run of the same shape: new values (arrays or sources) for the same inputs,
+        in the same order; the buffers and their C description are kept (a
+        :class:`~.session.Session`'s runs)."""
+        if list(sources) != self.source_keys:
+            raise ValueError(f"rebind: signals {list(sources)}, the algorithm has {self.source_keys}")
+        self._check(sources, {f.name: f for f in self.fmus})
+        self.sources = [(col, port, values if isinstance(values, Source) else
+                         np.asarray(values, dtype=float), buf)
+                        for (col, port, _, buf), values in zip(self.sources, sources.values())]
+
+    def c_ports(self):
+        """The compiled loop's description of the ports (:func:`~.fastloop.ports_of`), made once
+        and again only if an FMU's instance changed."""
+        components = tuple(p.fmu.component for p in self.sequence)
+        if self._c_ports is None or self._c_ports[0] != components:
+            self._c_ports = (components, *ports_of(self))
+        return self._c_ports[1]
 
     def read_outputs(self, k=0):
         """Outputs at ``t_k`` into row k (after initialization: k = 0)."""
@@ -186,9 +212,7 @@ class Algorithm:
         if realtime is not None:
             return self._realtime_steps(k_from, k_to, recorder, realtime)
         fast = loop() if all(p.fmu.COMPILED_LOOP for p in self.sequence) else None
-        ports = None
-        if fast is not None:
-            ports, self._keep = ports_of(self)
+        ports = self.c_ports() if fast is not None else None
         which, status = ctypes.c_int(0), ctypes.c_int(0)
         chunk = min(self.chunk, interrupts.CHUNK)      # a pending signal is seen between chunks
         k = k_from
@@ -317,19 +341,21 @@ class Recorder:
         self._file = None
         self.last = -1                # the latest step kept
 
-    def _rows(self, steps):
-        """Rows of the given steps (still in the ring): time, then the columns."""
-        rows = steps % self.alg.rows
-        block = np.empty((steps.size, len(self.names) + 1))
+    def _rows(self, steps, index=None, extra=0):
+        """Rows of the given steps (still in the ring; ``index``: their rows in it, default
+        ``steps % rows``): time, then the columns, then ``extra`` columns of NaN."""
+        index = steps % self.alg.rows if index is None else index
+        block = np.empty((steps.size, len(self.names) + 1 + extra))
         block[:, 0] = self.alg.t0 + steps * self.alg.h
         col = 1
         for p in self.alg.sequence:
-            block[:, col:col + p.n_in] = p.IN[rows]
+            block[:, col:col + p.n_in] = p.IN[index]
             col += p.n_in
-            block[:, col:col + p.n_out] = p.OUT[rows]
+            block[:, col:col + p.n_out] = p.OUT[index]
             col += p.n_out
-            block[:, col:col + p.n_bout] = p.BOUT[rows, :p.n_bout] != 0
+            block[:, col:col + p.n_bout] = p.BOUT[index, :p.n_bout] != 0
             col += p.n_bout
+        block[:, col:] = np.nan
         return block
 
     def keep_range(self, a, b):
@@ -365,22 +391,25 @@ class Recorder:
             self._file.close()
             self._file = None
 
-    def table(self, rows=None):
-        """The kept rows as a structured array (``rows``: how many steps were done, direct mode)."""
-        dtype = [(n, "f8") for n in ["time"] + self.names]
+    def table(self, rows=None, extra=()):
+        """The kept rows as a structured array of float64 columns: ``time``, the columns, then
+        the ``extra`` columns, NaN for the caller to fill (``rows``: how many steps were done,
+        direct mode)."""
         if self.direct:
             rows = self.last + 1 if rows is None else rows
-            table = np.zeros(rows, dtype=dtype)
-            table["time"] = self.alg.t0 + np.arange(rows) * self.alg.h
-            for name, (port, kind, j) in zip(self.names, self._where):
-                table[name] = (port.BOUT[:rows, j] != 0 if kind == "BOUT" else
-                               (port.IN if kind == "IN" else port.OUT)[:rows, j])
-            return table
-        data = np.vstack(self._chunks) if self._chunks else np.zeros((0, len(self.names) + 1))
-        table = np.zeros(len(data), dtype=dtype)
-        for i, name in enumerate(["time"] + self.names):
-            table[name] = data[:, i]
-        return table
+            block = self._rows(np.arange(rows), slice(0, rows), len(extra))
+        else:
+            width = len(self.names) + 1
+            data = np.vstack(self._chunks) if self._chunks else np.zeros((0, width))
+            block = np.full((len(data), width + len(extra)), np.nan)
+            block[:, :width] = data
+        return block.view(_dtype(("time", *self.names, *extra)))[:, 0]
+
+
+@functools.lru_cache(maxsize=64)
+def _dtype(names):
+    """The record's structured type (made once: a dtype of some twenty fields costs ~40 us)."""
+    return np.dtype([(n, "f8") for n in names])
 
 
 #: Rows of the ring buffers of a run that does not keep every row in them.
@@ -389,14 +418,15 @@ RING = 4097
 
 def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         start_values=None, progress=False, every=1, stream=None, observers=(), preview=0,
-        realtime=None):
+        realtime=None, extra_columns=(), session=None):
     """Initialize the FMUs, run ``n_steps`` communication steps, free them: the common lifecycle.
 
     Parameters
     ----------
     fmus : list of :class:`~.fmu.Fmu`
         Instances in Gauss-Seidel order; each is initialized here and closed
-        at the end, also after a failure.
+        at the end, also after a failure (with a ``session``: reset for its next run if this
+        one completed).
     connections, signals, h, n_steps, order, t0
         As for :class:`Algorithm` (``signals``: its sources).
     start_values : dict, optional
@@ -405,6 +435,11 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         As for :class:`Recorder`.
     realtime : :class:`~.realtime.Config`, optional
         Step against the wall clock (the result's ``timing``: :class:`~.realtime.Timing`).
+    extra_columns : sequence of str
+        Further columns of the result's table (NaN), for the caller to fill (the loop's).
+    session : :class:`~.session.Session`, optional
+        Keep the FMUs' instances (reset, not freed, after a run that completed) and the
+        exchange buffers for the session's next run.
 
     Returns
     -------
@@ -417,11 +452,12 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
         and the FMU's reason; ``partial`` holds the rows recorded before.
     """
     direct = every == 1 and stream is None
-    alg = Algorithm(fmus, connections, signals, h, n_steps, order, t0,
-                    rows=n_steps + 1 if direct else min(RING, n_steps + 1))
+    make = Algorithm if session is None else session.algorithm
+    alg = make(fmus, connections, signals, h, n_steps, order, t0,
+               rows=n_steps + 1 if direct else min(RING, n_steps + 1))
     recorder = Recorder(alg, n_steps, every, stream, observers, preview)
     bar = Progress("co-simulation", n_steps, "steps") if progress else None
-    k, values = 0, {}
+    k, values, completed = 0, {}, False
     with interrupts.deferred():
         try:
             start_values = start_values or {}
@@ -433,10 +469,11 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
             wall0 = time.perf_counter()
             alg.steps(0, n_steps, recorder, None if realtime else bar, realtime=realtime)
             step_wall = time.perf_counter() - wall0
+            completed = True
         except (FmuError, interrupts.Interrupted) as exc:
             k = recorder.last + 1
             recorder.close()
-            partial = _result(recorder.table(k) if direct else recorder.table(), order, h, fmus,
+            partial = _result(recorder.table(k if direct else None, extra_columns), order, h, fmus,
                               every)
             partial.parameters = values
             partial.timing = getattr(alg, "timing", None)
@@ -448,9 +485,13 @@ def run(fmus, connections, signals, h, n_steps, order="gauss-seidel", t0=0.0,
             if bar is not None:
                 bar.close()
             for f in fmus:
-                f.close()
+                if session is None:
+                    f.close()
+                else:
+                    session.release(f, completed)
     recorder.close()
-    result = _result(recorder.table(n_steps) if direct else recorder.table(), order, h, fmus, every)
+    result = _result(recorder.table(n_steps if direct else None, extra_columns), order, h, fmus,
+                     every)
     result.step_wall_s = step_wall
     result.parameters = values
     result.timing = getattr(alg, "timing", None)

@@ -137,7 +137,7 @@ def steps(algorithm, k_from, k_to, config):
     """Run ``algorithm``'s steps ``k_from .. k_to - 1`` (its buffers hold them all) in real
     time; ``(failure, timing)``, failure None or ``(step, fmu, function, status)`` as the
     offline loop gives it."""
-    from .fastloop import ports_of, realtime_loop
+    from .fastloop import realtime_loop
 
     fn = realtime_loop()
     if fn is None:
@@ -146,7 +146,7 @@ def steps(algorithm, k_from, k_to, config):
         raise ValueError("plant_process needs a controller and a plant")
     for _, _, values, buf in algorithm.sources:
         buf[:k_to - k_from] = values[k_from:k_to]
-    ports, algorithm._keep = ports_of(algorithm)
+    ports = algorithm.c_ports()
     failed, which, status, timing, report = _run(fn, ports, len(algorithm.sequence), k_from, k_to,
                                                  algorithm.rows, k_from, algorithm.t0, algorithm.h,
                                                  config)

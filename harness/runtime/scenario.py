@@ -28,7 +28,7 @@ from .master import RunError, run
 from .metrics import load_metrics, step_metrics
 
 __all__ = ["H", "Scenario", "simulate", "fmu_paths", "scenario_paths", "window_metrics",
-           "segment_metrics", "MODES", "FLAVOURS", "MissingFmuError"]
+           "segment_metrics", "MODES", "FLAVOURS", "MissingFmuError", "LOOP_COLUMNS"]
 
 #: Rows a streamed run keeps in memory for its figure.
 PREVIEW = 5000
@@ -140,7 +140,7 @@ def scenario_paths(sc, fmu_dir):
     return paths
 
 
-def simulate(sc, fmu_dir, progress=False, every=1, stream=None, realtime=None):
+def simulate(sc, fmu_dir, progress=False, every=1, stream=None, realtime=None, session=None):
     """Run the scenario; return :class:`~multiscale_fmu.harness.runtime.master.Result` (raises RunError).
 
     ``every``: keep every K-th communication point (and the last); ``stream``:
@@ -150,18 +150,18 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None, realtime=None):
     as the run goes (``result.metrics``), so a long run's memory stays small
     and its metrics are those of the whole record. ``realtime``: a
     :class:`~.realtime.Config`: the steps against the wall clock (the signals drawn whole
-    first; the result's ``timing``).
+    first; the result's ``timing``). ``session``: a :class:`~.session.Session` whose
+    instances and buffers the run uses and keeps (many runs in one process: a sweep).
     """
     if sc.mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {sc.mode!r}")
     paths = scenario_paths(sc, fmu_dir)
     n = sc.n_steps
+    mds = {kind: model_description(path) for kind, path in paths.items()}
     start = {"mode": MODES[sc.mode]}
-    if any(v.name == "q_int" for v in model_description(paths["controller"]).modelVariables):
+    if any(v.name == "q_int" for v in mds["controller"].modelVariables):
         start["q_int"] = sc.q_int
-    controller = Fmu(paths["controller"], "controller", dict(start, **sc.controller), drive=sc.drive)
-    plant = Fmu(paths["plant"], "plant", dict(sc.plant))
-    loop = loop_signals(controller.md, plant.md)
+    loop = (loop_signals if session is None else session.loop)(mds["controller"], mds["plant"])
     for what, index, names in (("channel", sc.channel, loop.setpoints),
                                ("load_channel", sc.load_channel, loop.loads)):
         if not 1 <= index <= len(names):
@@ -191,17 +191,24 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None, realtime=None):
     if long_run:
         from .streaming import StreamingMetrics
 
-        names = [f"{inst}.{v}" for inst, vs in (("controller", _inputs_outputs(controller, loop, signals, "controller")),
-                                                ("plant", _inputs_outputs(plant, loop, signals, "plant")))
-                 for v in vs]
+        names = [f"{inst}.{v}" for inst in ("controller", "plant")
+                 for v in _inputs_outputs(mds[inst], loop, signals, inst)]
         observers.append(StreamingMetrics(sc, loop, names, n, _Cp(loop, sc)))
     if realtime is not None:               # drawn whole: the loop must not stop to draw them
         signals = {key: source.take(n) for key, source in signals.items()}
+    open_fmu = Fmu if session is None else session.fmu
+    controller = open_fmu(paths["controller"], "controller", dict(start, **sc.controller), drive=sc.drive)
+    try:
+        plant = open_fmu(paths["plant"], "plant", dict(sc.plant))
+    except Exception:
+        if session is not None:
+            session.release(controller, True)       # never initialized: kept as it was
+        raise
     try:
         result = run([controller, plant], list(loop.connections), signals, sc.h, n, order=sc.order,
                      start_values={"plant": start_plant}, progress=progress, every=every,
                      stream=stream, observers=observers, preview=PREVIEW if stream is not None else 0,
-                     realtime=realtime)
+                     realtime=realtime, extra_columns=LOOP_COLUMNS, session=session)
     except (RunError, Interrupted) as exc:     # the rows before it, with the loop's columns too
         if exc.partial is not None:
             exc.partial = _with_loop_columns(exc.partial, loop, sc)
@@ -214,12 +221,17 @@ def simulate(sc, fmu_dir, progress=False, every=1, stream=None, realtime=None):
     return result
 
 
-def _inputs_outputs(fmu, loop, signals, inst):
-    """The record's columns of one FMU, as the master orders them: inputs, then Real outputs,
-    then Boolean outputs."""
+#: The columns the scenario adds to the record: the stepped channel's setpoint, its true
+#: tracked output and the command with the largest peak.
+LOOP_COLUMNS = ("loop.r", "loop.y", "loop.u")
+
+
+def _inputs_outputs(md, loop, signals, inst):
+    """The record's columns of one FMU (its model description), as the master orders them:
+    inputs, then Real outputs, then Boolean outputs."""
     inputs = [c.dst_var for c in loop.connections if c.dst == inst]
     inputs += [var for (i, var) in signals if i == inst and var not in inputs]
-    outputs = [v.name for kind in ("Real", "Boolean") for v in fmu.md.modelVariables
+    outputs = [v.name for kind in ("Real", "Boolean") for v in md.modelVariables
                if v.causality == "output" and v.type == kind]
     return inputs + outputs
 
@@ -233,24 +245,36 @@ def _Cp(loop, sc):
 
 
 def _with_loop_columns(result, loop, sc):
+    """Fill the record's :data:`LOOP_COLUMNS` (made by the master, NaN) and name its signals."""
     table = result.table
     u = [table[f"plant.{c}"] for c in loop.commands]
     peak = int(np.argmax([np.max(np.abs(x)) if len(x) else 0.0 for x in u]))
-    extra = {"loop.r": table[f"controller.{loop.setpoints[sc.channel - 1]}"],
-             "loop.y": loop.tracked(table, sc.channel, _Cp(loop, sc)) * np.ones(len(table)),
-             "loop.u": u[peak]}
-    out = np.empty(len(table), dtype=table.dtype.descr + [(name, "f8") for name in extra])
-    for name in table.dtype.names:
-        out[name] = table[name]
-    for name, values in extra.items():
-        out[name] = values
-    result.table = out
+    table["loop.r"] = table[f"controller.{loop.setpoints[sc.channel - 1]}"]
+    table["loop.y"] = loop.tracked(table, sc.channel, _Cp(loop, sc))
+    table["loop.u"] = u[peak]
     result.loop = loop
     result.units = {"y": loop.unit(loop.setpoints[sc.channel - 1]), "u": loop.unit(loop.commands[peak]),
                     "d": loop.unit(loop.loads[sc.load_channel - 1])}
     result.names = {"y": loop.setpoints[sc.channel - 1].replace("r", "y", 1) if loop.structured else "y",
                     "u": loop.commands[peak], "d": loop.loads[sc.load_channel - 1]}
     return result
+
+
+def _rows_from(t, at):
+    """The first row with ``t >= at - 1e-12`` (the record's times increase): a window's bound."""
+    return int(np.searchsorted(t, at - 1e-12, side="left"))
+
+
+def _step(result, start, stop, y0, target, t_step):
+    """:func:`~.metrics.step_metrics` of rows ``start:stop`` of the record, computed once per
+    record and arguments (a step's window and its first setpoint segment are often one)."""
+    memo = result.__dict__.setdefault("_step_metrics", {})
+    key = (start, stop, float(y0), float(target), float(t_step))
+    if key not in memo:
+        t, y, u = result["time"], result["loop.y"], result["loop.u"]
+        memo[key] = step_metrics(t[start:stop], y[start:stop], u[start:stop], y0=y0, target=target,
+                                 t_step=t_step)
+    return dict(memo[key])
 
 
 def window_metrics(sc, result):
@@ -260,10 +284,8 @@ def window_metrics(sc, result):
         return result.metrics.window_metrics()
     t = result["time"]
     y = result["loop.y"]
-    u = result["loop.u"]
     end = min([at for at, _ in sc.loads + sc.setpoints] + [t[-1] + sc.h])
-    win = t < end - 1e-12
-    out = step_metrics(t[win], y[win], u[win], y0=y[0], target=sc.amplitude, t_step=sc.step_time)
+    out = _step(result, 0, _rows_from(t, end), y[0], sc.amplitude, sc.step_time)
     for i, (at, value, lm) in enumerate(_load_windows(sc, result)):
         out.update({f"load{i + 1}_{k}": v for k, v in lm.items()})
     if "plant.at_stop" in result.columns:   # the plant's Boolean output: steps ended at a stop
@@ -280,9 +302,9 @@ def _load_windows(sc, result):
     events = _events(sc)
     for at, value in sorted(sc.loads):
         nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
-        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
-        if np.count_nonzero(w) > 1:         # a partial record may end before the load
-            yield at, value, load_metrics(t[w], y[w], r[w][0], at)
+        start, stop = _rows_from(t, at), _rows_from(t, nxt)
+        if stop - start > 1:               # a partial record may end before the load
+            yield at, value, load_metrics(t[start:stop], y[start:stop], r[start], at)
 
 
 def segment_metrics(sc, result):
@@ -290,17 +312,17 @@ def segment_metrics(sc, result):
     new one, up to the next event) and each load (load metrics). ``[(label, metrics)]``."""
     if getattr(result, "metrics", None) is not None:
         return result.metrics.segment_metrics()
-    t, y, u = result["time"], result["loop.y"], result["loop.u"]
+    t = result["time"]
     rows = []
     changes = [(sc.step_time, sc.amplitude)] + sorted(sc.setpoints)
     previous = 0.0
     events = _events(sc)
     for at, target in changes:
         nxt = min([e for e in events if e > at + 1e-12] + [t[-1] + sc.h])
-        w = (t >= at - 1e-12) & (t < nxt - 1e-12)
-        if target != previous and np.count_nonzero(w) > 1:
+        start, stop = _rows_from(t, at), _rows_from(t, nxt)
+        if target != previous and stop - start > 1:
             rows.append((f"setpoint {previous:g} -> {target:g} at {at:g} s",
-                         step_metrics(t[w], y[w], u[w], y0=previous, target=target, t_step=at)))
+                         _step(result, start, stop, previous, target, at)))
         previous = target
     for at, value, lm in _load_windows(sc, result):
         rows.append((f"load {value:g} at {at:g} s", lm))

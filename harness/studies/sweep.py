@@ -154,8 +154,9 @@ def completed(row):
     return not status.startswith("failed") and "unstable" not in status
 
 
-def run_one(spec, fmu_dir):
-    """One run, as ``step`` does it: its row (parameters, metrics, status, wall time)."""
+def run_one(spec, fmu_dir, session=None):
+    """One run, as ``step`` does it: its row (parameters, metrics, status, wall time).
+    ``session``: a :class:`~.runtime.session.Session` whose instances the run reuses."""
     from ..runtime.master import RunError
     from ..runtime.scenario import Scenario, segment_metrics, simulate, window_metrics
     from ..runtime.status import run_status, status_text
@@ -172,7 +173,7 @@ def run_one(spec, fmu_dir):
         if "noise" in kw:
             kw["noise"] = {int(k): v for k, v in kw["noise"].items()}
         sc = Scenario(**kw)
-        result = simulate(sc, fmu_dir)
+        result = simulate(sc, fmu_dir, session=session)
         metrics = window_metrics(sc, result)
         row.update(metrics)
         row["status"] = status_text(run_status(sc, result, metrics, segment_metrics(sc, result)))
@@ -186,14 +187,26 @@ def run_one(spec, fmu_dir):
     return row
 
 
-def run_batch(specs, fmu_dir):
-    """Several runs in one task (fewer, longer tasks: less work for the scheduler)."""
-    return [run_one(spec, fmu_dir) for spec in specs]
+#: The session of this process's runs (a worker's), by whether it keeps instances.
+_SESSIONS = {}
+
+
+def run_batch(specs, fmu_dir, fresh=False):
+    """Several runs in one task (fewer, longer tasks: less work for the scheduler), in this
+    process's :class:`~.runtime.session.Session`: the FMUs' instances reset and reused from
+    run to run and task to task (``fresh``: every run instantiates its own)."""
+    from ..runtime.session import Session
+
+    session = _SESSIONS.get(fresh)
+    if session is None:
+        session = _SESSIONS[fresh] = Session(keep=not fresh)
+    return [run_one(spec, fmu_dir, session) for spec in specs]
 
 
 def batches(specs, workers):
-    """Specs in batches: about 8 tasks per worker, at most 16 runs each."""
-    size = max(1, min(16, len(specs) // (8 * max(1, workers))))
+    """Specs in batches: about 8 tasks per worker, at most 64 runs each (a task costs the
+    scheduler about as much as a few runs of 0.3 s cost a worker)."""
+    size = max(1, min(64, len(specs) // (8 * max(1, workers))))
     return [specs[i:i + size] for i in range(0, len(specs), size)]
 
 
