@@ -204,9 +204,9 @@ def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0)
     import os
 
     import psutil
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
 
-    from .sweep import batches, grid_runs, run_batch, run_one
+    from .sweep import batches, grid_runs, local_cluster, run_batch, run_one
 
     def specs_of(count):
         return grid_runs(dict(amplitude=1e-3, duration=duration, flavour=flavour), ["multiscale"],
@@ -224,8 +224,7 @@ def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0)
                "run_wall_s": alone, "stepping_s": stepping, "overhead_s": alone - stepping}
     rss = lambda: psutil.Process(os.getpid()).memory_info().rss  # noqa: E731
     for workers in (1, 2):
-        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=":0") as cluster, Client(cluster) as client:
+        with local_cluster(workers) as cluster, Client(cluster) as client:
             client.gather(client.map(run_one, specs[:workers * 2], fmu_dir=str(fmu_dir), pure=False))
             before = sum(client.run(rss).values())
             t0 = time.perf_counter()
