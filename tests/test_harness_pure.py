@@ -19,6 +19,16 @@ def test_white_noise_is_seeded_per_channel():
     assert np.std(a) == pytest.approx(2.5e-9, rel=0.02)
 
 
+def test_a_channels_noise_is_child_channel_of_the_seeds_sequence():
+    """The samples of every run so far: channel c of seed s is the c-th child that
+    SeedSequence(s).spawn gives (made directly, without its siblings), bit for bit."""
+    for seed, channel in ((0, 0), (3, 1), (123456789, 3), (2 ** 63 + 5, 5)):
+        child = np.random.SeedSequence(seed).spawn(channel + 1)[channel]
+        expected = 2.5e-9 * np.random.default_rng(child).standard_normal(1000)
+        got = signals.white_noise(1000, 2.5e-9, seed=seed, channel=channel)
+        assert np.array_equal(got.view(np.uint64), expected.view(np.uint64))
+
+
 def test_band_limited_noise_has_its_sigma_and_bandwidth():
     h = 2e-4
     x = signals.band_limited_noise(200000, h, 0.1, 20.0, seed=1)

@@ -1,5 +1,6 @@
 """The sweep on Dask: a run equals a ``step`` run bit for bit, reruns skip what is done, a failing
-run is recorded, and 1 or 2 workers give the same rows."""
+run is recorded, 1 or 2 workers give the same rows, and a worker's session (instances reset and
+reused) gives the rows of fresh instances."""
 
 import json
 
@@ -8,7 +9,8 @@ import pytest
 
 from multiscale_fmu.harness.cli import main
 from multiscale_fmu.harness.runtime.scenario import Scenario, simulate, window_metrics
-from multiscale_fmu.harness.studies.sweep import METRICS, read_runs
+from multiscale_fmu.harness.runtime.session import Session
+from multiscale_fmu.harness.studies.sweep import METRICS, RunSpec, local_cluster, read_runs, run_one
 
 pytestmark = pytest.mark.fmu
 GRID = ["--mode", "multiscale", "--mode", "conventional", "--duration", "0.1",
@@ -99,3 +101,48 @@ def test_bad_sweep_arguments_are_refused_in_one_line(capsys, fmu_dir, tmp_path, 
     status = main(["--fmus", str(fmu_dir), "sweep", *argv, "--out", str(tmp_path / "s")])
     err = capsys.readouterr().err
     assert status == 2 and says in err and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("flavour", ["python", "native"])
+def test_runs_in_a_session_equal_fresh_runs_bit_for_bit(fmu_dir, flavour):
+    """A worker's Session resets and reuses the FMUs' instances and the exchange buffers: its
+    rows equal those of runs that each instantiate their own, float for float (repr), also
+    after a run refused at initialization, an unstable one and one of another shape in
+    between; a refused run's instances are freed, never reused."""
+    base = dict(duration=0.05, noise_pos=2.5e-9, flavour=flavour)
+    specs = [RunSpec(dict(base, mode="multiscale", plant={"a21": 5000.0}, seed=1)),
+             RunSpec(dict(base, mode="conventional", plant={"b2": 2.9}, seed=2)),
+             RunSpec(dict(base, mode="multiscale", controller={"r_u": -1.0})),      # refused
+             RunSpec(dict(base, mode="reset", plant={"a21": 8 * 5477.53})),           # unstable
+             RunSpec(dict(base, mode="switching", duration=0.03, loads=[[0.01, 0.1]])),
+             RunSpec(dict(base, mode="multiscale", plant={"a21": 5000.0}, seed=1))]   # the first
+    session = Session()
+    try:
+        kept = [run_one(spec, fmu_dir, session) for spec in specs]
+    finally:
+        session.close()
+    fresh = [run_one(spec, fmu_dir) for spec in specs]
+    exact = lambda row: {k: repr(v) for k, v in row.items() if k != "wall_s"}  # noqa: E731
+    assert [exact(r) for r in kept] == [exact(r) for r in fresh]
+    # conventional has not settled by 0.05 s, nor switching by its load at 0.01 s
+    assert [r["status"].split(":")[0] for r in kept] == ["ok", "not settled", "failed",
+                                                         "unstable, not settled", "not settled", "ok"]
+    assert "r_u" in kept[2]["status"]
+    assert exact(kept[5]) == exact(kept[0])
+    # two instances opened for the first run and two after the refused one; the rest reused
+    assert (session.opened, session.reused) == (4, 8)
+
+
+def test_the_workers_keep_glibcs_dynamic_mmap_threshold():
+    """Dask sets MALLOC_TRIM_THRESHOLD_ in its workers, which fixes glibc's mmap threshold at
+    128 kB: every run's record then costs a fresh mmap and some 60 page faults. The sweep's
+    cluster starts its workers without it."""
+    import os
+
+    from dask.distributed import Client
+
+    env = lambda: (os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OMP_NUM_THREADS"))  # noqa: E731
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        pytest.skip("this environment sets MALLOC_TRIM_THRESHOLD_ itself (kept)")
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        assert list(client.run(env).values()) == [(None, "1")]

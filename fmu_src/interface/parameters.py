@@ -9,6 +9,10 @@ reason prefixed by the variables of the model and the weights (the native flavou
 ``native/controller.c`` does the same).
 """
 
+import collections
+
+import numpy as np
+
 from ..control.design import dlqr_pi, lqr_pi
 from ..control.errors import DesignError
 from ..control.law import (GAIN_SWITCHING, INTEGRAL_RESET, LIMIT_KEYS, GainSwitchingLaw, IntegralResetLaw,
@@ -77,8 +81,35 @@ def design_of(iface, P, weights="Q"):
         raise DesignError(f"{_context(iface, weights)}: {exc}") from None
 
 
+#: The problems and designs of the latest parameter sets, by interface and values: a sweep's
+#: runs, a reset instance and a restored state design again from values that give the same
+#: design, so it is made once (its arrays read-only: shared by the laws built from it).
+_DESIGNS = collections.OrderedDict()
+_KEEP = 16
+
+
+def _designed(iface, values):
+    """``(P, design, track design or None)`` of an interface's values, made once."""
+    key = (id(iface), repr(values))          # repr: -0.0 and 0.0 are two parameter sets
+    hit = _DESIGNS.get(key)
+    if hit is not None and hit[0] is iface:
+        _DESIGNS.move_to_end(key)
+        return hit[1:]
+    P = controller_problem(iface, values)
+    design = design_of(iface, P)
+    track = design_of(iface, P, "Q_track") if P["mode"] == GAIN_SWITCHING else None
+    for value in [*P.values(), *vars(design).values(), *(vars(track).values() if track else ())]:
+        if isinstance(value, np.ndarray):
+            value.setflags(write=False)
+    _DESIGNS[key] = (iface, P, design, track)
+    if len(_DESIGNS) > _KEEP:
+        _DESIGNS.popitem(last=False)
+    return P, design, track
+
+
 def build_controller(iface, params):
-    """Check, design and return ``(law, design)`` for a controller interface.
+    """Check, design and return ``(law, design)`` for a controller interface (the check and
+    design of values seen lately in this process are not made again: :data:`_DESIGNS`).
 
     Returns
     -------
@@ -92,12 +123,10 @@ def build_controller(iface, params):
         Naming the variable, or the variables of the model and weights for a
         design that fails.
     """
-    P = controller_problem(iface, params)
-    design = design_of(iface, P)
+    P, design, track = _designed(iface, _values(iface, params))
     mode, args = P["mode"], (P["A"], P["B"], P["Cp"], design)
     limits = {key: P[key] for key in LIMIT_KEYS}
     if mode == GAIN_SWITCHING:
-        track = design_of(iface, P, "Q_track")
         law = GainSwitchingLaw(*args, track, P["Ts"], P["xm0"], P["switch_time"], P["ramp_time"],
                                **limits)
     elif mode == INTEGRAL_RESET:

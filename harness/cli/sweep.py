@@ -33,6 +33,9 @@ def add_parsers(add):
                     "within +-20 %%, modes 0-3 (--monte-carlo N to change the count)")
     sw.add_argument("--workers", type=count(1), help="LocalCluster workers (default: the cores)")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask cluster, e.g. tcp://host:8786")
+    sw.add_argument("--fresh", action="store_true",
+                    help="instantiate the FMUs for every run (default: a worker resets and reuses "
+                         "its instances, fmi2Reset, bit-equal; for FMUs whose reset you doubt)")
     sw.add_argument("--out", required=True, help="output folder (a rerun skips the runs done)")
     add_record_option(sw)
     sw.set_defaults(run=run)
@@ -156,6 +159,7 @@ def run(args):
     started = time.monotonic()
     try:
         rows = sw.run_sweep(specs, args.fmus, out, workers=args.workers, scheduler=args.scheduler,
+                            fresh=args.fresh,
                             progress=True)
     except BaseException as exc:
         manifest.finish(str(exc) if isinstance(exc, Interrupted) else f"failed: {exc}")

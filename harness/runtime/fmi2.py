@@ -194,27 +194,28 @@ class Fmu2(Instance):
 
     def parameter_values(self):
         """``{name: value}`` of every parameter (and calculated parameter), read from the
-        instance: after initialization, the values the run really has."""
-        if not hasattr(self, "_parameter_reads"):       # once per instance: its names by type
+        instance: after initialization, the values the run really has (one fmi2GetReal,
+        fmi2GetInteger and fmi2GetBoolean each, on buffers made once per instance)."""
+        if not hasattr(self, "_parameter_reads"):
             params = [v for v in self.md.modelVariables
                       if v.causality in ("parameter", "calculatedParameter")]
-            self._parameter_reads = [
-                (function, cast, [v.name for v in params if v.type in kinds],
-                 [v.valueReference for v in params if v.type in kinds])
-                for function, cast, kinds in (("Real", float, ("Real",)),
-                                              ("Integer", int, ("Integer", "Enumeration")),
-                                              ("Boolean", bool, ("Boolean",)))]
+            self._parameter_reads = []
+            for function, ctype, cast, kinds in (("Real", ctypes.c_double, float, ("Real",)),
+                                                 ("Integer", ctypes.c_int, int, ("Integer", "Enumeration")),
+                                                 ("Boolean", ctypes.c_int, bool, ("Boolean",))):
+                mine = [v for v in params if v.type in kinds]
+                if mine:
+                    self._parameter_reads.append(
+                        (f"fmi2Get{function}", _SET((f"fmi2Get{function}", self._slave.dll)), cast,
+                         [v.name for v in mine],
+                         (ctypes.c_uint * len(mine))(*[v.valueReference for v in mine]),
+                         (ctype * len(mine))()))
             self._parameter_order = [v.name for v in params if v.type in
                                      ("Real", "Integer", "Enumeration", "Boolean")]
         out = {}
-        for function, cast, names, vrs in self._parameter_reads:
-            if names:
-                try:
-                    values = getattr(self._slave, f"get{function}")(vrs)
-                except FMICallException as exc:
-                    raise FmuError(self.name, f"fmi2Get{function}", exc.status,
-                                   self.last_reason()) from None
-                out.update({n: cast(v) for n, v in zip(names, values)})
+        for function, read, cast, names, vrs, buffer in self._parameter_reads:
+            self.check(function, read(self.component, vrs, len(names), ctypes.addressof(buffer)))
+            out.update({n: cast(v) for n, v in zip(names, buffer)})
         return {name: out[name] for name in self._parameter_order}
 
     def close(self):

@@ -30,7 +30,10 @@ def steps(n, h, changes, initial=0.0, t0=0.0):
 
 
 def _rng(seed, channel):
-    return np.random.default_rng(np.random.SeedSequence(seed).spawn(channel + 1)[channel])
+    """The generator of a channel: child ``channel`` of ``SeedSequence(seed)``, made directly
+    (``SeedSequence(seed).spawn(channel + 1)[channel]`` is this one: the same entropy and
+    spawn key, so the same samples), without its siblings."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(channel,)))
 
 
 def white_noise(n, sigma, seed, channel=0):

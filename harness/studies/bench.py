@@ -197,15 +197,18 @@ def bench(fmu_dir, duration=1.0, repeat=3, flavour="python", pair=None):
 
 
 def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0):
-    """Runs per second of a sweep with 1 and with 2 Dask workers on this machine (one run in
-    each process, timed alone, for the per-run overhead), and the workers' memory before and
-    after. ``runs``: default, as many as take about ``seconds`` on one worker (at least 96).
-    Prints the figures; returns them."""
+    """A sweep's cost per run on this machine, fresh against reused instances, measured in one
+    process: one run alone (instantiated for itself, and in a worker's
+    :class:`~.runtime.session.Session`, reset and reused), its stepping; runs/s on Dask with 1
+    and 2 workers (sessions) and with 2 workers of fresh runs (``sweep --fresh``), and the
+    workers' memory before and after. ``runs``: default, as many as take about ``seconds`` on
+    one worker (at least 96). Prints the figures; returns them."""
     import os
 
     import psutil
     from dask.distributed import Client
 
+    from ..runtime.session import Session
     from .sweep import batches, grid_runs, local_cluster, run_batch, run_one
 
     def specs_of(count):
@@ -213,36 +216,50 @@ def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0)
                          {"plant.a21": [f"x{1 + 1e-5 * i}" for i in range(count)]},
                          {"plant.a21": 5477.53})
 
-    probe = specs_of(5)
-    run_one(probe[0], fmu_dir)                         # warm: extraction, imports
-    alone = min((run_one(s, fmu_dir)["wall_s"] for s in probe))
-    runs = runs or int(min(5000, max(96, seconds / alone)))
+    probe = specs_of(9)
+    fresh, kept = [], []
+    with Session() as session:
+        run_one(probe[0], fmu_dir)                     # warm: extraction, imports
+        run_one(probe[0], fmu_dir, session)
+        for spec in probe[1:]:                         # interleaved: a slow spell slows both
+            fresh.append(run_one(spec, fmu_dir)["wall_s"])
+            kept.append(run_one(spec, fmu_dir, session)["wall_s"])
+    fresh, kept = min(fresh), min(kept)
+    runs = runs or int(min(5000, max(96, seconds / kept)))
     specs = specs_of(runs)
     sc = Scenario(mode="multiscale", duration=duration, flavour=flavour)
     stepping = min(simulate(sc, fmu_dir).step_wall_s for _ in range(3))
-    figures = {"runs": runs, "flavour": flavour, "duration_s": duration,
-               "run_wall_s": alone, "stepping_s": stepping, "overhead_s": alone - stepping}
+    figures = {"runs": runs, "flavour": flavour, "duration_s": duration, "fresh_run_wall_s": fresh,
+               "run_wall_s": kept, "stepping_s": stepping, "overhead_s": kept - stepping,
+               "fresh_overhead_s": fresh - stepping}
     rss = lambda: psutil.Process(os.getpid()).memory_info().rss  # noqa: E731
-    for workers in (1, 2):
+    for workers, fresh_runs in ((1, False), (2, False), (2, True)):
+        name = f"{workers}" + ("_fresh" if fresh_runs else "")
         with local_cluster(workers) as cluster, Client(cluster) as client:
-            client.gather(client.map(run_one, specs[:workers * 2], fmu_dir=str(fmu_dir), pure=False))
+            client.gather(client.map(run_batch, [specs[:2]] * workers, fmu_dir=str(fmu_dir),
+                                     fresh=fresh_runs, pure=False))
             before = sum(client.run(rss).values())
             t0 = time.perf_counter()
-            client.gather(client.map(run_batch, batches(specs, workers), fmu_dir=str(fmu_dir), pure=False))
+            client.gather(client.map(run_batch, batches(specs, workers), fmu_dir=str(fmu_dir),
+                                     fresh=fresh_runs, pure=False))
             wall = time.perf_counter() - t0
             after = sum(client.run(rss).values())
-        figures[f"runs_per_s_{workers}"] = runs / wall
-        figures[f"worker_rss_mib_before_{workers}"] = before / 2 ** 20
-        figures[f"worker_rss_mib_after_{workers}"] = after / 2 ** 20
+        figures[f"runs_per_s_{name}"] = runs / wall
+        figures[f"worker_rss_mib_before_{name}"] = before / 2 ** 20
+        figures[f"worker_rss_mib_after_{name}"] = after / 2 ** 20
     figures["speedup"] = figures["runs_per_s_2"] / figures["runs_per_s_1"]
+    figures["reuse_speedup"] = figures["runs_per_s_2"] / figures["runs_per_s_2_fresh"]
     print(f"sweep benchmark ({flavour} FMUs): {runs} runs of {duration:g} s, multiscale, on Dask")
-    print(f"  one run alone {alone * 1e3:.1f} ms: stepping {stepping * 1e3:.1f} ms, overhead "
-          f"(instantiate, design, signals, metrics) {figures['overhead_s'] * 1e3:.1f} ms")
-    for w in (1, 2):
-        print(f"  {w} worker{'s' if w > 1 else ' '}: {figures[f'runs_per_s_{w}']:6.1f} runs/s, workers' "
-              f"memory {figures[f'worker_rss_mib_before_{w}']:.0f} MiB before, "
-              f"{figures[f'worker_rss_mib_after_{w}']:.0f} MiB after")
-    print(f"  speed-up 2 workers / 1: {figures['speedup']:.2f}x (machine: {os.cpu_count()} cores)")
+    print(f"  one run alone: fresh instances {fresh * 1e3:.2f} ms, reused (reset) {kept * 1e3:.2f} ms "
+          f"({fresh / kept:.2f}x); stepping {stepping * 1e3:.2f} ms, the rest (instantiate or "
+          f"reset, initialize, signals, record, metrics) {(fresh - stepping) * 1e3:.2f} ms fresh, "
+          f"{(kept - stepping) * 1e3:.2f} ms reused")
+    for name, label in (("1", "1 worker "), ("2", "2 workers"), ("2_fresh", "2 workers, --fresh")):
+        print(f"  {label}: {figures[f'runs_per_s_{name}']:6.1f} runs/s, workers' memory "
+              f"{figures[f'worker_rss_mib_before_{name}']:.0f} MiB before, "
+              f"{figures[f'worker_rss_mib_after_{name}']:.0f} MiB after")
+    print(f"  speed-up 2 workers / 1: {figures['speedup']:.2f}x (machine: {os.cpu_count()} cores); "
+          f"reused / fresh instances, 2 workers: {figures['reuse_speedup']:.2f}x")
     return figures
 
 

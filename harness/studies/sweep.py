@@ -25,6 +25,7 @@ non-finite. Non-finite metrics are written as ``inf`` (a settling time that neve
 and ``nan`` (none defined), never as empty cells, and the percentiles keep them.
 """
 
+import atexit
 import csv
 import functools
 import hashlib
@@ -190,8 +191,16 @@ def run_one(spec, fmu_dir, session=None):
     return row
 
 
-#: The session of this process's runs (a worker's), by whether it keeps instances.
+#: The session of this process's runs (a worker's), by whether it keeps instances; its kept
+#: instances are freed when the process exits.
 _SESSIONS = {}
+
+
+@atexit.register
+def _close_sessions():
+    for session in _SESSIONS.values():
+        session.close()
+    _SESSIONS.clear()
 
 
 def run_batch(specs, fmu_dir, fresh=False):
@@ -290,11 +299,12 @@ def local_cluster(workers, **kwargs):
                             dashboard_address=":0", **kwargs)
 
 
-def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
+def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True, fresh=False):
     """Run the specs on Dask into ``out/runs.csv`` (skipping those already there); return all rows.
 
     ``scheduler``: the address of an existing cluster; else a LocalCluster of
-    ``workers`` processes (default: the number of cores), one thread each.
+    ``workers`` processes (default: the number of cores), one thread each. ``fresh``: every
+    run instantiates its FMUs (else each worker resets and reuses them: :func:`run_batch`).
     """
     from dask.distributed import Client, as_completed
 
@@ -323,7 +333,7 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
                 # holds the whole sweep, and rows are written as they come
                 n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
                 pending = iter(batches(todo, n_workers))
-                running = as_completed([client.submit(run_batch, batch, fmu_dir, pure=False)
+                running = as_completed([client.submit(run_batch, batch, fmu_dir, fresh, pure=False)
                                         for batch in itertools.islice(pending, 4 * n_workers)])
                 count, failed = 0, 0
                 bar = Progress("sweep", len(todo), "runs",
@@ -336,7 +346,7 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True):
                         failed += sum(row["status"].startswith("failed") for row in rows)
                         batch = next(pending, None)
                         if batch is not None:
-                            running.add(client.submit(run_batch, batch, fmu_dir, pure=False))
+                            running.add(client.submit(run_batch, batch, fmu_dir, fresh, pure=False))
                         if bar is not None:
                             bar(count)
                 except Interrupted as exc:

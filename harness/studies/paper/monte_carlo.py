@@ -14,7 +14,7 @@ MONTE_CARLO_PLANTS = 100
 
 
 def _monte_carlo(ctx):
-    from ..sweep import completed, percentiles, read_runs, robustness_runs, run_one
+    from ..sweep import completed, percentiles, read_runs, robustness_runs, run_batch
 
     if ctx.options.get("robustness_runs"):
         source = Path(ctx.options["robustness_runs"])
@@ -27,7 +27,7 @@ def _monte_carlo(ctx):
         specs = robustness_runs(n=n, flavour=ctx.flavour)
         for spec in specs:
             spec.scenario["drive"] = ctx.drive
-        rows = [run_one(spec, ctx.fmus) for spec in specs]
+        rows = run_batch(specs, ctx.fmus)            # instances reset and reused, bit-equal
         where = "this run"
     out = {"source": where, "modes": {}}
     fig, axes = plt.subplots(1, 2, figsize=(11.5, 4.6))
