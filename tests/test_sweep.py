@@ -77,11 +77,11 @@ def test_a_failing_run_is_recorded_not_fatal(capsys, fmu_dir, tmp_path):
     assert status[(1.0, 43820)] == "unstable, not settled"
 
 
-def test_one_and_two_workers_give_the_same_rows(capsys, fmu_dir, tmp_path):
+def test_one_and_two_workers_reused_or_fresh_instances_give_the_same_rows(capsys, fmu_dir, tmp_path):
     spread = ["--mode", "multiscale", "--duration", "0.05", "--monte-carlo", "6", "--spread",
               "plant.a21=10%", "--spread", "plant.b2=normal:5%", "--seed", "3", "--noise-pos", "1e-9"]
     one = sweep(capsys, fmu_dir, tmp_path / "one", *spread, "--workers", "1")
-    two = sweep(capsys, fmu_dir, tmp_path / "two", *spread, "--workers", "2")
+    two = sweep(capsys, fmu_dir, tmp_path / "two", *spread, "--workers", "2", "--fresh")
     key = lambda rows: {r["key"]: {k: v for k, v in r.items() if k != "wall_s"} for r in rows}  # noqa: E731
     assert key(one) == key(two) and len(one) == 6
     a21 = [r["plant.a21"] for r in one]

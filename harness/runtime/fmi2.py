@@ -163,8 +163,10 @@ class Fmu2(Instance):
     def set(self, name, value):
         """Set one variable by name, with the call that fits its type."""
         var = self.variables[name]
-        if var.type == "Real":
-            self._call("setReal", [var.valueReference], [float(value)])
+        if var.type == "Real":             # the per-step prototype: no arrays made by fmpy
+            one = ctypes.c_double(float(value))
+            self.check("fmi2SetReal", self._set_real(self.component, ctypes.byref(
+                ctypes.c_uint(var.valueReference)), 1, ctypes.addressof(one)))
         elif var.type in ("Integer", "Enumeration"):
             self._call("setInteger", [var.valueReference], [int(value)])
         elif var.type == "Boolean":

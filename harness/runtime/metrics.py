@@ -7,10 +7,10 @@ __all__ = ["step_metrics", "load_metrics"]
 
 def _first_crossing(t, y, level):
     """First time ``y`` reaches ``level`` (y rising), linearly interpolated; NaN if never."""
-    idx = np.flatnonzero(y >= level)
-    if idx.size == 0:
+    reached = y >= level
+    i = int(reached.argmax()) if reached.size else 0
+    if reached.size == 0 or not reached[i]:
         return float("nan")
-    i = idx[0]
     if i == 0:
         return float(t[0])
     return float(t[i - 1] + (level - y[i - 1]) * (t[i] - t[i - 1]) / (y[i] - y[i - 1]))
@@ -42,24 +42,28 @@ def step_metrics(t, y, u, y0, target, t_step=0.0, band=0.02, tail=0.1):
     if amp == 0:
         raise ValueError("step amplitude is zero")
     keep = t >= t_step - 1e-12
-    t, y, u = t[keep] - t_step, y[keep], u[keep]
+    if keep.all():                                      # the whole window (no copies)
+        t = t - t_step
+    else:
+        t, y, u = t[keep] - t_step, y[keep], u[keep]
     z = (y - y0) / amp                                  # normalized: 0 -> 1
-    overshoot = max(0.0, float(np.max(z)) - 1.0) * 100.0
+    overshoot = max(0.0, float(z.max()) - 1.0) * 100.0
     rise = _first_crossing(t, z, 0.9) - _first_crossing(t, z, 0.1)
-    outside = np.flatnonzero(np.abs(z - 1.0) > band)
-    if outside.size == 0:
+    outside = np.abs(z - 1.0) > band
+    last = outside.size - 1 - int(outside[::-1].argmax())    # the last row outside the band
+    if not outside[last]:
         settling = 0.0
-    elif outside[-1] == len(z) - 1:
+    elif last == len(z) - 1:
         settling = float("inf")                          # not settled in the window
     else:
-        settling = float(t[outside[-1] + 1])
+        settling = float(t[last + 1])
     n_tail = max(1, int(round(tail * len(t))))
     return {
         "overshoot_pct": overshoot,
         "rise_time_s": float(rise),
         "settling_time_s": settling,
-        "steady_state_error_m": float(np.mean(target - y[-n_tail:])),
-        "u_peak": float(np.max(np.abs(u))),
+        "steady_state_error_m": float((target - y[-n_tail:]).mean()),
+        "u_peak": float(np.abs(u).max()),
     }
 
 

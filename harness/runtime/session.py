@@ -50,8 +50,12 @@ class Session:
             self.opened += 1
             fmu = Fmu(path, instance_name, parameters, logging, drive)
         else:
+            try:
+                fmu.configure(parameters)
+            except KeyError:                        # no such variable: kept for the next run
+                self._idle[key] = fmu
+                raise
             self.reused += 1
-            fmu.configure(parameters)
         self._out[id(fmu)] = key
         return fmu
 
