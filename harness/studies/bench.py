@@ -218,17 +218,18 @@ def bench_sweep(fmu_dir, runs=None, flavour="native", duration=0.3, seconds=4.0)
 
     probe = specs_of(9)
     fresh, kept = [], []
+    sc = Scenario(mode="multiscale", duration=duration, flavour=flavour)
     with Session() as session:
         run_one(probe[0], fmu_dir)                     # warm: extraction, imports
         run_one(probe[0], fmu_dir, session)
         for spec in probe[1:]:                         # interleaved: a slow spell slows both
             fresh.append(run_one(spec, fmu_dir)["wall_s"])
             kept.append(run_one(spec, fmu_dir, session)["wall_s"])
+        # the signals drawn and the steps (the C loop's description of the ports is kept)
+        stepping = min(simulate(sc, fmu_dir, session=session).step_wall_s for _ in range(5))
     fresh, kept = min(fresh), min(kept)
     runs = runs or int(min(5000, max(96, seconds / kept)))
     specs = specs_of(runs)
-    sc = Scenario(mode="multiscale", duration=duration, flavour=flavour)
-    stepping = min(simulate(sc, fmu_dir).step_wall_s for _ in range(3))
     figures = {"runs": runs, "flavour": flavour, "duration_s": duration, "fresh_run_wall_s": fresh,
                "run_wall_s": kept, "stepping_s": stepping, "overhead_s": kept - stepping,
                "fresh_overhead_s": fresh - stepping}

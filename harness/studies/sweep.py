@@ -29,6 +29,7 @@ import atexit
 import csv
 import functools
 import hashlib
+import io
 import itertools
 import json
 import logging
@@ -257,18 +258,35 @@ class _Writer:
         if new:
             self.writer.writerow(columns)
 
-    def write(self, rows):
-        """Append rows (a task's) and flush: what a crash would lose is the runs in flight."""
-        for row in rows:
-            self.writer.writerow([_cell(row.get(c, "")) for c in self.columns])
+    def write(self, text):
+        """Append a task's rows (:func:`csv_rows`) and flush: what a crash would lose is the
+        runs in flight."""
+        self.file.write(text)
         self.file.flush()
 
     def close(self):
         self.file.close()
 
 
+def csv_rows(rows, columns):
+    """Rows as runs.csv's lines in ``columns``' order (floats to 17 digits: exact)."""
+    out = io.StringIO()
+    writer = csv.writer(out)
+    for row in rows:
+        writer.writerow([_cell(row.get(c, "")) for c in columns])
+    return out.getvalue()
+
+
 def _cell(value):
     return f"{value:.17g}" if isinstance(value, float) else value
+
+
+def sweep_task(specs, fmu_dir, fresh, columns):
+    """A sweep's task on a worker: :func:`run_batch`, its rows as runs.csv's text (made here,
+    so the client only appends it), their count and how many failed."""
+    rows = run_batch(specs, fmu_dir, fresh)
+    return (csv_rows(rows, columns), len(rows),
+            sum(str(row["status"]).startswith("failed") for row in rows))
 
 
 def columns_of(specs, loads):
@@ -314,7 +332,8 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True, 
     done = {row["key"] for row in read_runs(path)}
     todo = [s for s in specs if s.key not in done]
     loads = max((len(s.scenario.get("loads", [])) for s in specs), default=0)
-    writer = _Writer(path, columns_of(specs, loads))
+    columns = columns_of(specs, loads)
+    writer = _Writer(path, columns)
     fmu_dir = str(Path(fmu_dir).resolve())
     cluster = None
     try:
@@ -333,20 +352,22 @@ def run_sweep(specs, fmu_dir, out, workers=None, scheduler=None, progress=True, 
                 # holds the whole sweep, and rows are written as they come
                 n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
                 pending = iter(batches(todo, n_workers))
-                running = as_completed([client.submit(run_batch, batch, fmu_dir, fresh, pure=False)
+                running = as_completed([client.submit(sweep_task, batch, fmu_dir, fresh, columns,
+                                                      pure=False)
                                         for batch in itertools.islice(pending, 4 * n_workers)])
                 count, failed = 0, 0
                 bar = Progress("sweep", len(todo), "runs",
                                extra=lambda: f", {failed} failed") if progress else None
                 try:
                     for future in running:
-                        rows = future.result()
-                        writer.write(rows)
-                        count += len(rows)
-                        failed += sum(row["status"].startswith("failed") for row in rows)
+                        text, done, failures = future.result()
+                        writer.write(text)
+                        count += done
+                        failed += failures
                         batch = next(pending, None)
                         if batch is not None:
-                            running.add(client.submit(run_batch, batch, fmu_dir, fresh, pure=False))
+                            running.add(client.submit(sweep_task, batch, fmu_dir, fresh, columns,
+                                                      pure=False))
                         if bar is not None:
                             bar(count)
                 except Interrupted as exc:
