@@ -292,19 +292,10 @@ class Algorithm:
         return None
 
     def columns(self):
-        """``(names, [(port, "IN" | "OUT", column)])`` of a record row, ``time`` excluded."""
-        names, where = [], []
-        for p in self.sequence:
-            for j, var in enumerate(p.inputs):
-                names.append(f"{p.fmu.name}.{var}")
-                where.append((p, "IN", j))
-            for j, var in enumerate(p.outputs):
-                names.append(f"{p.fmu.name}.{var}")
-                where.append((p, "OUT", j))
-            for j, var in enumerate(p.bool_outputs):
-                names.append(f"{p.fmu.name}.{var}")
-                where.append((p, "BOUT", j))
-        return names, where
+        """The names of a record row's columns, ``time`` excluded: per FMU in order its inputs,
+        Real outputs and Boolean outputs (``<instance>.<variable>``)."""
+        return [f"{p.fmu.name}.{var}" for p in self.sequence
+                for var in (*p.inputs, *p.outputs, *p.bool_outputs)]
 
 
 class Recorder:
@@ -334,7 +325,7 @@ class Recorder:
             raise ValueError(f"every must be >= 1, got {every!r}")
         self.alg, self.n, self.every, self.stream = algorithm, n_steps, int(every), stream
         self.observers = list(observers)
-        self.names, self._where = algorithm.columns()
+        self.names = algorithm.columns()
         self.direct = algorithm.rows >= n_steps + 1 and every == 1 and stream is None
         self.preview_every = max(1, -(-n_steps // preview)) if stream is not None and preview else 0
         self._chunks = []

@@ -241,7 +241,7 @@ def read_runs(path):
 
 
 class _Writer:
-    """runs.csv, appended row by row; the header fixed by the first row (a sweep's columns)."""
+    """runs.csv, appended a task's rows at a time; the header (a sweep's columns) written first."""
 
     def __init__(self, path, columns):
         self.path, self.columns = Path(path), columns
