@@ -12,7 +12,8 @@ def add_parsers(add):
     be.add_argument("--duration", type=number("positive"), default=1.0)
     be.add_argument("--repeat", type=count(1), default=3)
     be.add_argument("--sweep", action="store_true",
-                    help="the sweep's scaling instead: runs/s with 1 and 2 Dask workers")
+                    help="a sweep's cost instead: one run with fresh and with reused instances, "
+                         "runs/s with 1 and 2 Dask workers and with --fresh")
     add_record_option(be)
     be.set_defaults(run=run)
 
