@@ -97,6 +97,7 @@ class Fmu2(Instance):
         self._get_real = _SET(("fmi2GetReal", dll))
         self._get_boolean = _SET(("fmi2GetBoolean", dll))
         self._do_step = _STEP(("fmi2DoStep", dll))
+        self._parameter_reads = self._parameter_order = None
         self.component = None
 
     # -- errors --------------------------------------------------------------
@@ -198,7 +199,7 @@ class Fmu2(Instance):
         """``{name: value}`` of every parameter (and calculated parameter), read from the
         instance: after initialization, the values the run really has (one fmi2GetReal,
         fmi2GetInteger and fmi2GetBoolean each, on buffers made once per instance)."""
-        if not hasattr(self, "_parameter_reads"):
+        if self._parameter_reads is None:              # made at the first read
             params = [v for v in self.md.modelVariables
                       if v.causality in ("parameter", "calculatedParameter")]
             self._parameter_reads = []

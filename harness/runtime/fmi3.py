@@ -133,6 +133,9 @@ class Fmu3(Instance):
             self._update_flags = [ctypes.c_bool() for _ in range(5)]
             self._next_time = ctypes.c_double()
         self._in_event_mode = False
+        declared = log_categories(self.md, self.unzipdir)       # read once, set at each start
+        self._quiet = [c for c in ("logStatusWarning", "logStatusDiscard", "logStatusError",
+                                   "logStatusFatal") if c in declared]
         self._flags = [ctypes.c_bool() for _ in range(3)]
         self._last = ctypes.c_double()
         self._bools = (ctypes.c_bool * 1)()
@@ -158,11 +161,8 @@ class Fmu3(Instance):
         # its reason: logging is on, and, unless asked for all, only the warning and error
         # categories of the FMU (the status categories of FMI 3.0's conventions),
         # set again after a reset (which returns the instance to its state as instantiated)
-        declared = log_categories(self.md, self.unzipdir)
-        quiet = [c for c in ("logStatusWarning", "logStatusDiscard", "logStatusError",
-                             "logStatusFatal") if c in declared]
-        if not self.logging and quiet:
-            self._call("setDebugLogging", True, quiet)
+        if not self.logging and self._quiet:
+            self._call("setDebugLogging", True, self._quiet)
         self.reinitialize(start_time, start_values)
 
     def _instantiate(self):

@@ -136,8 +136,8 @@ class Algorithm:
             for inst in (c.src, c.dst):
                 if inst not in by_name:
                     raise KeyError(f"connection {c}: no instance {inst!r}")
-        self.n_steps = n_steps
-        self._check(sources, by_name)
+        self.n_steps, self._by_name = n_steps, by_name
+        self._check(sources)
         rows = n_steps + 1 if rows is None else max(2, int(rows))
         self.fmus, self.h, self.t0, self.order, self.rows = list(fmus), h, t0, order, rows
         self.ports = {}
@@ -159,9 +159,9 @@ class Algorithm:
         self.sequence = [self.ports[f.name] for f in fmus]
         self._c_ports = None
 
-    def _check(self, sources, by_name):
+    def _check(self, sources):
         for (inst, var), values in sources.items():
-            if inst not in by_name:
+            if inst not in self._by_name:
                 raise KeyError(f"signal {inst}.{var}: no instance {inst!r}")
             if not isinstance(values, Source) and len(values) < self.n_steps:
                 raise ValueError(f"signal {inst}.{var}: {len(values)} samples for {self.n_steps} steps")
@@ -172,7 +172,7 @@ class Algorithm:
         :class:`~.session.Session`'s runs)."""
         if list(sources) != self.source_keys:
             raise ValueError(f"rebind: signals {list(sources)}, the algorithm has {self.source_keys}")
-        self._check(sources, {f.name: f for f in self.fmus})
+        self._check(sources)
         self.sources = [(col, port, values if isinstance(values, Source) else
                          np.asarray(values, dtype=float), buf)
                         for (col, port, _, buf), values in zip(self.sources, sources.values())]

@@ -8,9 +8,9 @@ __all__ = ["step_metrics", "load_metrics"]
 def _first_crossing(t, y, level):
     """First time ``y`` reaches ``level`` (y rising), linearly interpolated; NaN if never."""
     reached = y >= level
-    i = int(reached.argmax()) if reached.size else 0
-    if reached.size == 0 or not reached[i]:
+    if not reached.any():
         return float("nan")
+    i = int(reached.argmax())
     if i == 0:
         return float(t[0])
     return float(t[i - 1] + (level - y[i - 1]) * (t[i] - t[i - 1]) / (y[i] - y[i - 1]))
